@@ -1,0 +1,31 @@
+# The two commands of the README (`make demo`, `make test`) build their own virtual environment
+# from nothing: torch is installed first as the CPU build (torch==2.13.0) so that nothing pulls a
+# multi-GB CUDA build, then the package with its extras.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.msviper-installed
+
+.PHONY: demo test lint bench clean-venv
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet "torch==2.13.0"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/msviper demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: lint
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python -m benchmarks
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,44 @@
+"""Locate the data files that ship with msviper-gym: ``registry.toml`` and ``envs/*.toml``.
+
+In a wheel they live in ``msviper_gym/_data`` (force-included at build time, see
+``pyproject.toml``). In a source checkout or an editable install they live at the top of the
+repository, beside ``pyproject.toml``; that location is used when the packaged copy is absent.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+__all__ = ["data_dir", "registry_path", "scenario_path"]
+
+
+def data_dir() -> Path:
+    """Return the directory that holds ``registry.toml`` and ``envs/``."""
+    packaged = _PACKAGE_DIR / "_data"
+    if (packaged / "registry.toml").is_file():
+        return packaged
+    source = _PACKAGE_DIR.parent
+    if (source / "registry.toml").is_file():
+        return source
+    raise FileNotFoundError(
+        f"msviper-gym data files not found: looked for registry.toml in {packaged} "
+        f"(installed wheel) and {source} (source checkout); the installation is incomplete"
+    )
+
+
+def registry_path() -> Path:
+    """Return the path of the env index ``registry.toml``."""
+    return data_dir() / "registry.toml"
+
+
+def scenario_path(name: str) -> Path:
+    """Return the path of the scenario file ``envs/<name>`` (``.toml`` added when missing)."""
+    if not name.endswith(".toml"):
+        name = f"{name}.toml"
+    path = data_dir() / "envs" / name
+    if not path.is_file():
+        known = sorted(p.name for p in (data_dir() / "envs").glob("*.toml"))
+        raise FileNotFoundError(f"no scenario file {name!r} in {path.parent}; known: {known}")
+    return path
