@@ -1,0 +1,25 @@
+"""The environment families of msviper-gym.
+
+Each family lives in its own subpackage (``msviper_gym.envs.indoor`` ...) with the same parts:
+the env, its scenario loader and world generator, the batched vector env and the renderer.
+Subpackages load lazily, so importing one family does not pull in the others' dependencies.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = ["IndoorEnv", "IndoorVectorEnv", "make_indoor_env", "make_indoor_vector_env"]
+
+_LAZY = {name: "msviper_gym.envs.indoor" for name in __all__}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'msviper_gym.envs' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

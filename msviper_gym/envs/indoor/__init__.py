@@ -1,0 +1,113 @@
+"""``MSViper/Indoor-v0``: robot navigation among static obstacles and walking pedestrians.
+
+The family's parts (Jumanji's layout: env, scenario generator, types, viewer):
+
+* :mod:`.scenarios` - load and validate ``envs/indoor.toml`` into a :class:`ScenarioSet`;
+* :mod:`.generator` - draw a random :class:`WorldLayout` of a scenario;
+* :mod:`.world` - world state as struct-of-arrays with a batch dimension, the step kernel;
+* :mod:`.crowd` - the pedestrians' social-force kernel;
+* :mod:`.lidar` - exact ray casting;
+* :mod:`.sim` - the batched simulation with episode bookkeeping (rewards, limits, info);
+* :mod:`.env` - :class:`IndoorEnv`, the Gymnasium env (raw ``Dict`` observation);
+* :mod:`.vector` - :class:`IndoorVectorEnv`, ``N`` worlds per kernel call;
+* :mod:`.render` - the numpy rasteriser and the pygame window.
+
+:func:`make_indoor_env` and :func:`make_indoor_vector_env` are the registered entry points:
+they give the paper's 213-feature observation by default and the raw ``Dict`` with
+``observation="raw"``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from msviper_gym.envs.indoor.env import IndoorEnv
+from msviper_gym.envs.indoor.generator import sample_layout
+from msviper_gym.envs.indoor.scenarios import (
+    Scenario,
+    ScenarioError,
+    ScenarioSet,
+    UnknownScenarioError,
+    load_scenarios,
+)
+from msviper_gym.envs.indoor.vector import IndoorVectorEnv
+from msviper_gym.envs.indoor.world import WorldLayout
+from msviper_gym.errors import MsviperError, did_you_mean
+
+__all__ = [
+    "OBSERVATION_MODES",
+    "IndoorEnv",
+    "IndoorVectorEnv",
+    "Scenario",
+    "ScenarioError",
+    "ScenarioSet",
+    "UnknownObservationModeError",
+    "UnknownScenarioError",
+    "WorldLayout",
+    "load_scenarios",
+    "make_indoor_env",
+    "make_indoor_vector_env",
+    "sample_layout",
+]
+
+OBSERVATION_MODES = ("features", "raw")
+
+
+class UnknownObservationModeError(MsviperError, ValueError):
+    """An ``observation=`` value other than ``"features"`` or ``"raw"``."""
+
+
+def _check_mode(observation: str) -> None:
+    if observation not in OBSERVATION_MODES:
+        raise UnknownObservationModeError(
+            f"unknown observation mode {observation!r}; expected one of {list(OBSERVATION_MODES)}."
+            + did_you_mean(str(observation), OBSERVATION_MODES)
+        )
+
+
+def make_indoor_env(
+    observation: str = "features", feature_kwargs: dict[str, Any] | None = None, **kwargs: Any
+) -> gym.Env:
+    """Create an :class:`IndoorEnv`, by default with the 213-feature observation.
+
+    Parameters
+    ----------
+    observation:
+        ``"features"`` (default): wrap in
+        :class:`~msviper_gym.wrappers.NavigationFeatureObservation` (grid history, goal polar,
+        previous action; ``feature_layout`` attribute). ``"raw"``: the ``Dict`` observation.
+    feature_kwargs:
+        Extra arguments of ``NavigationFeatureObservation`` (``grid_spec``, ``history``, ...).
+    **kwargs:
+        Arguments of :class:`IndoorEnv` (``scenario``, ``action_set``, ``render_mode``, ...).
+    """
+    _check_mode(observation)
+    env: gym.Env = IndoorEnv(**kwargs)
+    if observation == "features":
+        from msviper_gym.wrappers import NavigationFeatureObservation
+
+        env = NavigationFeatureObservation(env, **(feature_kwargs or {}))
+    return env
+
+
+def make_indoor_vector_env(
+    num_envs: int = 1,
+    observation: str = "features",
+    feature_kwargs: dict[str, Any] | None = None,
+    **kwargs: Any,
+) -> gym.vector.VectorEnv:
+    """Create an :class:`IndoorVectorEnv` of ``num_envs``, by default with 213 features per env.
+
+    ``observation="features"`` wraps it in
+    :class:`~msviper_gym.wrappers.NavigationFeatureVectorObservation` (the same features as
+    :func:`make_indoor_env` gives each single env); ``"raw"`` keeps the batched ``Dict``.
+    """
+    _check_mode(observation)
+    env: gym.vector.VectorEnv = IndoorVectorEnv(num_envs, **kwargs)
+    if observation == "features":
+        from msviper_gym.wrappers import NavigationFeatureVectorObservation
+
+        env = NavigationFeatureVectorObservation(env, **(feature_kwargs or {}))
+    return env

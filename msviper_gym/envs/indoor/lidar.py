@@ -1,0 +1,221 @@
+"""Exact 2-D lidar ray casting against segments and circles (numba kernels).
+
+A scan is cast from the robot centre. Beam ``i`` points at ``angles[i]`` in the robot frame
+(:class:`~msviper_gym.sensors.LidarSpec`: beam 0 rightmost, counter-clockwise order). Each beam
+reads the distance to the nearest intersection with a segment (wall, box face) or a circle
+(pillar, pedestrian), or ``max_range`` when it hits nothing closer.
+
+Intersections are computed in closed form (ray-segment by two cross products, ray-circle by
+the quadratic), never by marching. For speed each object is first culled by range (nearest
+point beyond ``max_range``), by facing (a one-sided segment, such as a box face, seen from
+behind is hidden by the box's front faces), and then tested only against the beams inside the
+angle it subtends, so the cost grows with the beams that can hit something rather than with
+``beams × objects``. Segment rows are ``(ax, ay, bx, by, nx, ny)``: endpoints plus the outward
+normal of a one-sided segment, or ``(0, 0)`` for a two-sided one; a one-sided segment is
+invisible from behind (the sensor never looks out of a box from inside it). Circle rows are
+``(cx, cy, radius)``; a sensor inside a circle reads 0 on every beam. Both cases are collision
+states, which end the episode.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from msviper_gym.sensors import LidarSpec
+
+__all__ = ["beam_tables", "cast_scan", "cast_scans"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def beam_tables(spec: LidarSpec) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Return ``(cos, sin, params)`` of the beam angles and ``[fov_low, step, max_range]``."""
+    angles = spec.angles
+    step = (spec.fov[1] - spec.fov[0]) / (spec.n_beams - 1) if spec.n_beams > 1 else 0.0
+    params = np.array([spec.fov[0], step, spec.max_range], dtype=np.float64)
+    return np.cos(angles), np.sin(angles), params
+
+
+@njit(cache=True, inline="always")
+def _index_range(lo: float, hi: float, fov_lo: float, step: float, n: int) -> tuple[int, int]:
+    """Beams whose angle may lie in ``[lo, hi]`` (one beam of padding each side)."""
+    if step == 0.0:
+        return 0, n - 1
+    if hi < fov_lo - step or lo > fov_lo + step * n:  # outside the field of view: no beams
+        return 1, 0
+    i0 = math.ceil((lo - fov_lo) / step) - 1
+    i1 = math.floor((hi - fov_lo) / step) + 1
+    if i0 < 0:
+        i0 = 0
+    if i1 > n - 1:
+        i1 = n - 1
+    return i0, i1
+
+
+@njit(cache=True, error_model="numpy")
+def _segment_beams(
+    i0: int, i1: int, ax: float, ay: float, ex: float, ey: float,
+    bc: NDArray[np.float64], bs: NDArray[np.float64], out: NDArray[np.float64],
+) -> None:
+    num_t = ax * ey - ay * ex
+    # Views from 0 and a branch-free body let LLVM vectorise the loop (about 2x); den == 0
+    # gives inf/nan, which never counts as a hit.
+    cos = bc[i0 : i1 + 1]
+    sin = bs[i0 : i1 + 1]
+    dst = out[i0 : i1 + 1]
+    for i in range(dst.shape[0]):
+        c = cos[i]
+        s = sin[i]
+        den = c * ey - s * ex
+        t = num_t / den
+        u = (ax * s - ay * c) / den
+        old = dst[i]
+        hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0) & (t < old)
+        dst[i] = t if hit else old
+
+
+@njit(cache=True, error_model="numpy")
+def _circle_beams(
+    i0: int, i1: int, cx: float, cy: float, r2: float, d2: float,
+    bc: NDArray[np.float64], bs: NDArray[np.float64], out: NDArray[np.float64],
+) -> None:
+    cos = bc[i0 : i1 + 1]
+    sin = bs[i0 : i1 + 1]
+    dst = out[i0 : i1 + 1]
+    for i in range(dst.shape[0]):  # vectorised like _segment_beams; sqrt(< 0) = nan never hits
+        proj = cx * cos[i] + cy * sin[i]
+        disc = r2 - (d2 - proj * proj)
+        t = proj - math.sqrt(disc)
+        t = t if t > 0.0 else 0.0
+        old = dst[i]
+        hit = (disc >= 0.0) & (proj > 0.0) & (t < old)
+        dst[i] = t if hit else old
+
+
+@njit(cache=True)
+def _cast_circle(
+    px: float, py: float, cos_t: float, sin_t: float, wx: float, wy: float, r: float,
+    bc: NDArray[np.float64], bs: NDArray[np.float64], fov_lo: float, step: float,
+    max_range: float, out: NDArray[np.float64],
+) -> None:
+    n = out.shape[0]
+    dx = wx - px
+    dy = wy - py
+    cx = cos_t * dx + sin_t * dy
+    cy = -sin_t * dx + cos_t * dy
+    d2 = cx * cx + cy * cy
+    d = math.sqrt(d2)
+    if d - r >= max_range:
+        return
+    if d <= r:  # the sensor is inside the circle: every beam reads 0
+        for i in range(n):
+            out[i] = 0.0
+        return
+    phi = math.atan2(cy, cx)
+    half = math.asin(r / d)
+    r2 = r * r
+    for k in range(-1, 2):
+        i0, i1 = _index_range(phi - half + k * _TWO_PI, phi + half + k * _TWO_PI, fov_lo, step, n)
+        if i0 <= i1:
+            _circle_beams(i0, i1, cx, cy, r2, d2, bc, bs, out)
+
+
+@njit(cache=True)
+def _cast_segment(
+    px: float, py: float, cos_t: float, sin_t: float, seg: NDArray[np.float64],
+    bc: NDArray[np.float64], bs: NDArray[np.float64], fov_lo: float, step: float,
+    max_range: float, out: NDArray[np.float64],
+) -> None:
+    n = out.shape[0]
+    wax = seg[0] - px
+    way = seg[1] - py
+    nx = seg[4]
+    ny = seg[5]
+    if (nx != 0.0 or ny != 0.0) and nx * wax + ny * way >= 0.0:
+        return  # a one-sided segment seen from behind
+    wbx = seg[2] - px
+    wby = seg[3] - py
+    ax = cos_t * wax + sin_t * way
+    ay = -sin_t * wax + cos_t * way
+    bx = cos_t * wbx + sin_t * wby
+    by = -sin_t * wbx + cos_t * wby
+    ex = bx - ax
+    ey = by - ay
+    # nearest point of the segment to the sensor
+    len2 = ex * ex + ey * ey
+    f = 0.0
+    if len2 > 0.0:
+        f = -(ax * ex + ay * ey) / len2
+        f = min(1.0, max(0.0, f))
+    qx = ax + f * ex
+    qy = ay + f * ey
+    dmin = math.sqrt(qx * qx + qy * qy)
+    if dmin >= max_range:
+        return
+    if dmin <= 1e-12:
+        lo = -math.pi
+        hi = math.pi
+    else:
+        pa = math.atan2(ay, ax)
+        delta = math.atan2(by, bx) - pa
+        if delta > math.pi:
+            delta -= _TWO_PI
+        elif delta < -math.pi:
+            delta += _TWO_PI
+        lo = pa + min(0.0, delta)
+        hi = pa + max(0.0, delta)
+    for k in range(-1, 2):
+        i0, i1 = _index_range(lo + k * _TWO_PI, hi + k * _TWO_PI, fov_lo, step, n)
+        if i0 <= i1:
+            _segment_beams(i0, i1, ax, ay, ex, ey, bc, bs, out)
+
+
+@njit(cache=True)
+def cast_scan(
+    pose: NDArray[np.float64],
+    segments: NDArray[np.float64], n_segments: int,
+    circles: NDArray[np.float64], n_circles: int,
+    ped_pos: NDArray[np.float64], ped_radius: NDArray[np.float64], n_peds: int,
+    beam_cos: NDArray[np.float64], beam_sin: NDArray[np.float64], params: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """Cast one scan from ``pose = (x, y, heading)`` into ``out`` (shape ``(n_beams,)``)."""
+    fov_lo = params[0]
+    step = params[1]
+    max_range = params[2]
+    px = pose[0]
+    py = pose[1]
+    cos_t = math.cos(pose[2])
+    sin_t = math.sin(pose[2])
+    for i in range(out.shape[0]):
+        out[i] = max_range
+    for k in range(n_segments):
+        _cast_segment(px, py, cos_t, sin_t, segments[k], beam_cos, beam_sin, fov_lo, step,
+                      max_range, out)
+    for k in range(n_circles):
+        _cast_circle(px, py, cos_t, sin_t, circles[k, 0], circles[k, 1], circles[k, 2],
+                     beam_cos, beam_sin, fov_lo, step, max_range, out)
+    for k in range(n_peds):
+        _cast_circle(px, py, cos_t, sin_t, ped_pos[k, 0], ped_pos[k, 1], ped_radius[k],
+                     beam_cos, beam_sin, fov_lo, step, max_range, out)
+
+
+@njit(cache=True)
+def cast_scans(
+    mask: NDArray[np.bool_],
+    pose: NDArray[np.float64],
+    segments: NDArray[np.float64], n_segments: NDArray[np.int64],
+    circles: NDArray[np.float64], n_circles: NDArray[np.int64],
+    ped_pos: NDArray[np.float64], ped_radius: NDArray[np.float64], n_peds: NDArray[np.int64],
+    beam_cos: NDArray[np.float64], beam_sin: NDArray[np.float64], params: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """Batched :func:`cast_scan`: every array has a leading batch dimension; only ``mask`` rows."""
+    for b in range(pose.shape[0]):
+        if mask[b]:
+            cast_scan(pose[b], segments[b], n_segments[b], circles[b], n_circles[b],
+                      ped_pos[b], ped_radius[b], n_peds[b], beam_cos, beam_sin, params, out[b])

@@ -1,0 +1,648 @@
+"""Load and validate the scenario file of the indoor env (``envs/indoor.toml``).
+
+The file holds everything about the indoor env that is data rather than code: the robot, the
+lidar, the reward constants, the social-force constants, the curriculum order and one table per
+scenario (room size, goal distances, obstacle and pedestrian counts, the stress structures). It
+is parsed once into frozen dataclasses; every key is checked, and a mistake is reported with the
+file, the key, what was found and what was expected (with the nearest valid name for a typo).
+
+Scenarios are injected, not subclassed (Jumanji's style): the env takes a :class:`ScenarioSet`
+(or a path to a file in this format) and samples worlds from it with
+:func:`msviper_gym.envs.indoor.generator.sample_layout`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.resources import scenario_path
+from msviper_gym.sensors import LidarSpec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "BlockadeConfig",
+    "DoorwayConfig",
+    "LidarConfig",
+    "ObstacleConfig",
+    "PedestrianConfig",
+    "RewardConfig",
+    "RobotConfig",
+    "Scenario",
+    "ScenarioError",
+    "ScenarioSet",
+    "SocialForceConfig",
+    "UnknownScenarioError",
+    "load_scenarios",
+]
+
+SCHEMA_VERSION = 1
+
+Range = tuple[float, float]
+Count = tuple[int, int]
+
+
+class ScenarioError(MsviperError, ValueError):
+    """A scenario file (or a scenario table given in code) is malformed."""
+
+
+class UnknownScenarioError(MsviperError, KeyError):
+    """A scenario name that the scenario file does not define."""
+
+    def __str__(self) -> str:  # KeyError would print the message with quotes around it
+        return str(self.args[0]) if self.args else ""
+
+
+# ---------------------------------------------------------------------------------------------
+# Value checkers: each takes (where, value) and returns the normalised value or raises.
+
+
+def _type_name(value: Any) -> str:
+    return type(value).__name__
+
+
+def _number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where}: expected a number, got {value!r} ({_type_name(value)})")
+    return float(value)
+
+
+def _float(low: float | None = None, high: float | None = None, *, finite: bool = True):
+    def check(where: str, value: Any) -> float:
+        x = _number(where, value)
+        if math.isnan(x) or (finite and math.isinf(x)):
+            raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+        if low is not None and x < low:
+            raise ScenarioError(f"{where}: expected a number >= {low}, got {value!r}")
+        if high is not None and x > high:
+            raise ScenarioError(f"{where}: expected a number <= {high}, got {value!r}")
+        return x
+
+    return check
+
+
+def _positive(finite: bool = True):
+    def check(where: str, value: Any) -> float:
+        x = _float(finite=finite)(where, value)
+        if not x > 0:
+            raise ScenarioError(f"{where}: expected a number > 0, got {value!r}")
+        return x
+
+    return check
+
+
+def _int(low: int | None = None):
+    def check(where: str, value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where}: expected an integer, got {value!r} ({_type_name(value)})")
+        if low is not None and value < low:
+            raise ScenarioError(f"{where}: expected an integer >= {low}, got {value!r}")
+        return int(value)
+
+    return check
+
+
+def _range(low: float | None = None):
+    def check(where: str, value: Any) -> Range:
+        if isinstance(value, (list, tuple)):
+            if len(value) != 2:
+                raise ScenarioError(f"{where}: expected a number or [low, high], got {value!r}")
+            lo, hi = (_float(low)(where, v) for v in value)
+        else:
+            lo = hi = _float(low)(where, value)
+        if lo > hi:
+            raise ScenarioError(f"{where}: expected [low, high] with low <= high, got {value!r}")
+        return (lo, hi)
+
+    return check
+
+
+def _count(where: str, value: Any) -> Count:
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2:
+            raise ScenarioError(f"{where}: expected an integer or [low, high], got {value!r}")
+        lo, hi = (_int(0)(where, v) for v in value)
+    else:
+        lo = hi = _int(0)(where, value)
+    if lo > hi:
+        raise ScenarioError(f"{where}: expected [low, high] with low <= high, got {value!r}")
+    return (lo, hi)
+
+
+def _pair(where: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ScenarioError(f"{where}: expected [x, y], got {value!r}")
+    return (_positive()(where, value[0]), _positive()(where, value[1]))
+
+
+def _bool(where: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{where}: expected true or false, got {value!r}")
+    return value
+
+
+def _str(where: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where}: expected a string, got {value!r}")
+    return value
+
+
+def _choice(*options: str):
+    def check(where: str, value: Any) -> str:
+        text = _str(where, value)
+        if text not in options:
+            raise ScenarioError(
+                f"{where}: expected one of {list(options)}, got {value!r}."
+                + did_you_mean(text, options)
+            )
+        return text
+
+    return check
+
+
+def _names(where: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ScenarioError(f"{where}: expected a list of scenario names, got {value!r}")
+    return tuple(value)
+
+
+Checker = Callable[[str, Any], Any]
+
+
+def _table(where: str, value: Any, schema: Mapping[str, Checker], required: bool) -> dict:
+    """Check a TOML table against ``schema`` (key -> checker); return the checked values."""
+    if not isinstance(value, Mapping):
+        raise ScenarioError(f"{where}: expected a table, got {value!r} ({_type_name(value)})")
+    for key in value:
+        if key not in schema:
+            raise ScenarioError(
+                f"{where}: unknown key {key!r}; expected some of {list(schema)}."
+                + did_you_mean(key, schema)
+            )
+    if required:
+        missing = [k for k in schema if k not in value]
+        if missing:
+            raise ScenarioError(f"{where}: missing key(s) {missing}")
+    return {k: schema[k](f"{where}.{k}", v) for k, v in value.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# The configuration records.
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The differential-drive robot: a disc that executes (v, ω) commands every ``dt``."""
+
+    radius: float = 0.2
+    max_linear: float = 0.5
+    max_angular: float = 1.5
+    dt: float = 0.1
+    max_linear_accel: float = math.inf
+    max_angular_accel: float = math.inf
+    stop_threshold: float = 0.05
+
+    def as_array(self) -> np.ndarray:
+        """The parameters in the order the world kernel reads them."""
+        return np.array(
+            [self.radius, self.dt, self.max_linear_accel, self.max_angular_accel], dtype=np.float64
+        )
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """The planar lidar: its geometry plus per-beam Gaussian noise and dropout."""
+
+    n_beams: int = 512
+    fov_deg: tuple[float, float] = (-120.0, 120.0)
+    max_range: float = 4.0
+    noise_std: float = 0.0
+    dropout: float = 0.0
+
+    def spec(self) -> LidarSpec:
+        """The :class:`~msviper_gym.sensors.LidarSpec` (exactly the default one for ±120°)."""
+        if self.fov_deg == (-120.0, 120.0):
+            fov = LidarSpec().fov
+        else:
+            fov = (math.radians(self.fov_deg[0]), math.radians(self.fov_deg[1]))
+        return LidarSpec(n_beams=self.n_beams, fov=fov, max_range=self.max_range)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward constants: +goal, collision (negative), progress × metres gained, per-step term."""
+
+    goal: float = 20.0
+    collision: float = -20.0
+    progress: float = 0.2
+    step: float = 0.0
+
+
+@dataclass(frozen=True)
+class SocialForceConfig:
+    """Constants of the pedestrians' social-force model (accelerations per unit mass)."""
+
+    tau: float = 0.5
+    ped_strength: float = 5.0
+    ped_range: float = 0.3
+    anisotropy: float = 0.35
+    obstacle_strength: float = 10.0
+    obstacle_range: float = 0.2
+    robot_strength: float = 3.0
+    robot_range: float = 0.3
+    cutoff: float = 2.0
+    max_speed_factor: float = 1.3
+    waypoint_radius: float = 0.3
+    hold_gain: float = 2.0
+    hold_speed: float = 0.3
+
+    def as_array(self) -> np.ndarray:
+        """The constants in the order the crowd kernel reads them (see ``crowd.py``)."""
+        return np.array(
+            [
+                self.tau,
+                self.ped_strength,
+                self.ped_range,
+                self.anisotropy,
+                self.obstacle_strength,
+                self.obstacle_range,
+                self.robot_strength,
+                self.robot_range,
+                self.cutoff,
+                self.max_speed_factor,
+                self.waypoint_radius,
+                self.hold_gain,
+                self.hold_speed,
+            ],
+            dtype=np.float64,
+        )
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """Random static obstacles: boxes (4 one-sided segments each) and pillars (circles)."""
+
+    boxes: Count = (0, 0)
+    box_size: Range = (0.4, 1.2)
+    box_rotation: bool = True
+    pillars: Count = (0, 0)
+    pillar_radius: Range = (0.15, 0.4)
+    on_path: float = 0.0
+
+
+@dataclass(frozen=True)
+class PedestrianConfig:
+    """Walking pedestrians (looping through waypoints) and standing ones (holding a spot)."""
+
+    walking: Count = (0, 0)
+    standing: Count = (0, 0)
+    speed: Range = (0.5, 1.0)
+    radius: Range = (0.25, 0.3)
+    waypoints: Count = (2, 3)
+    crossing: float = 0.5
+    standing_on_path: float = 0.0
+
+
+@dataclass(frozen=True)
+class BlockadeConfig:
+    """A row of people, pillars or a thin wall across the direct path, with gaps at its ends."""
+
+    kind: str = "people"
+    length: Range = (2.5, 3.5)
+    spacing: float = 0.55
+    offset: float = 0.8
+    gap: float = 1.2
+    radius: Range = (0.25, 0.3)
+
+    def max_elements(self) -> int:
+        """The most people or pillars a row can hold."""
+        if self.kind == "wall":
+            return 0
+        return math.floor(self.length[1] / self.spacing) + 1
+
+
+@dataclass(frozen=True)
+class DoorwayConfig:
+    """A wall across the room with one opening; start and goal lie on opposite sides."""
+
+    width: Range = (0.7, 1.0)
+    depth: Range = (0.15, 1.5)
+    position: Range = (0.35, 0.65)
+    margin: float = 1.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One stage of the indoor env: how to sample a world and when an episode ends."""
+
+    name: str
+    description: str = ""
+    time_limit: float = 60.0
+    room: tuple[float, float] = (10.0, 10.0)
+    goal_distance: Range = (3.0, 8.0)
+    goal_radius: float = 0.3
+    heading_noise: float = math.pi
+    clearance: float = 0.5
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    pedestrians: PedestrianConfig = field(default_factory=PedestrianConfig)
+    blockade: BlockadeConfig | None = None
+    doorway: DoorwayConfig | None = None
+
+    def max_steps(self, dt: float) -> int:
+        """The time limit in control steps (rounded to the nearest step)."""
+        return max(1, round(self.time_limit / dt))
+
+    def capacity(self) -> tuple[int, int, int]:
+        """Upper bounds on (segments, circles, pedestrians) of a world of this scenario."""
+        segments = 4 + 4 * self.obstacles.boxes[1]
+        circles = self.obstacles.pillars[1]
+        peds = self.pedestrians.walking[1] + self.pedestrians.standing[1]
+        if self.doorway is not None:
+            segments += 8
+        if self.blockade is not None:
+            if self.blockade.kind == "wall":
+                segments += 4
+            elif self.blockade.kind == "pillars":
+                circles += self.blockade.max_elements()
+            else:
+                peds += self.blockade.max_elements()
+        return segments, circles, peds
+
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """A parsed scenario file: shared settings plus the named scenarios and the curriculum."""
+
+    scenarios: Mapping[str, Scenario]
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
+    curriculum: tuple[str, ...] = ()
+    stress: tuple[str, ...] = ()
+    source: str = "<code>"
+
+    def __post_init__(self) -> None:
+        if not self.scenarios:
+            raise ScenarioError(f"{self.source}: defines no scenarios")
+        for key, scenario in self.scenarios.items():
+            if key != scenario.name:
+                raise ScenarioError(f"{self.source}: scenario {key!r} is named {scenario.name!r}")
+        for group, names in (("curriculum.order", self.curriculum), ("curriculum.stress", self.stress)):
+            for name in names:
+                if name not in self.scenarios:
+                    raise ScenarioError(
+                        f"{self.source}: {group} names unknown scenario {name!r}; "
+                        f"defined: {self.names}." + did_you_mean(name, self.names)
+                    )
+
+    @property
+    def names(self) -> list[str]:
+        """The scenario names in file order."""
+        return list(self.scenarios)
+
+    def get(self, name: str) -> Scenario:
+        """The scenario called ``name``; an unknown name raises :class:`UnknownScenarioError`."""
+        try:
+            return self.scenarios[name]
+        except (KeyError, TypeError):
+            raise UnknownScenarioError(
+                f"unknown scenario {name!r} in {self.source}; expected one of {self.names}."
+                + did_you_mean(str(name), self.names)
+            ) from None
+
+    def capacity(self) -> tuple[int, int, int]:
+        """(segments, circles, pedestrians) large enough for a world of any scenario."""
+        caps = np.array([s.capacity() for s in self.scenarios.values()])
+        return tuple(int(c) for c in caps.max(axis=0))  # type: ignore[return-value]
+
+    def max_episode_steps(self) -> int:
+        """The longest time limit of any scenario, in control steps."""
+        return max(s.max_steps(self.robot.dt) for s in self.scenarios.values())
+
+    def max_goal_distance(self) -> float:
+        """An upper bound on the robot-goal distance in any scenario (the largest room diagonal)."""
+        return max(math.hypot(*s.room) for s in self.scenarios.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# Parsing.
+
+_ROBOT = {
+    "radius": _positive(),
+    "max_linear": _positive(),
+    "max_angular": _positive(),
+    "dt": _positive(),
+    "max_linear_accel": _positive(finite=False),
+    "max_angular_accel": _positive(finite=False),
+    "stop_threshold": _float(0.0),
+}
+_LIDAR = {
+    "n_beams": _int(1),
+    "fov_deg": _range(-360.0),
+    "max_range": _positive(),
+    "noise_std": _float(0.0),
+    "dropout": _float(0.0, 1.0),
+}
+_REWARDS = {
+    "goal": _float(),
+    "collision": _float(),
+    "progress": _float(),
+    "step": _float(),
+}
+_SOCIAL = {name: _float(0.0) for name in SocialForceConfig.__dataclass_fields__}
+_SOCIAL.update(tau=_positive(), ped_range=_positive(), obstacle_range=_positive(),
+               robot_range=_positive(), anisotropy=_float(0.0, 1.0))
+_OBSTACLES = {
+    "boxes": _count,
+    "box_size": _range(0.01),
+    "box_rotation": _bool,
+    "pillars": _count,
+    "pillar_radius": _range(0.01),
+    "on_path": _float(0.0, 1.0),
+}
+_PEDESTRIANS = {
+    "walking": _count,
+    "standing": _count,
+    "speed": _range(0.0),
+    "radius": _range(0.01),
+    "waypoints": _count,
+    "crossing": _float(0.0, 1.0),
+    "standing_on_path": _float(0.0, 1.0),
+}
+_BLOCKADE = {
+    "kind": _choice("people", "pillars", "wall"),
+    "length": _range(0.1),
+    "spacing": _positive(),
+    "offset": _float(0.0),
+    "gap": _float(0.0),
+    "radius": _range(0.01),
+}
+_DOORWAY = {
+    "width": _range(0.01),
+    "depth": _range(0.01),
+    "position": _range(0.0),
+    "margin": _float(0.0),
+}
+_SCENARIO_SCALARS: dict[str, Checker] = {
+    "description": _str,
+    "time_limit": _positive(),
+    "room": _pair,
+    "goal_distance": _range(0.0),
+    "goal_radius": _positive(),
+    "heading_noise": _float(0.0, math.pi),
+    "clearance": _float(0.0),
+}
+_SCENARIO_TABLES: dict[str, tuple[dict[str, Checker], type]] = {
+    "obstacles": (_OBSTACLES, ObstacleConfig),
+    "pedestrians": (_PEDESTRIANS, PedestrianConfig),
+    "blockade": (_BLOCKADE, BlockadeConfig),
+    "doorway": (_DOORWAY, DoorwayConfig),
+}
+_TOP = ("schema_version", "robot", "lidar", "rewards", "social_force", "curriculum",
+        "defaults", "scenarios")
+
+
+def _scenario_keys() -> list[str]:
+    return list(_SCENARIO_SCALARS) + list(_SCENARIO_TABLES)
+
+
+def _check_scenario_table(where: str, table: Any) -> dict[str, Any]:
+    if not isinstance(table, Mapping):
+        raise ScenarioError(f"{where}: expected a table, got {table!r} ({_type_name(table)})")
+    checked: dict[str, Any] = {}
+    for key, value in table.items():
+        if key in _SCENARIO_SCALARS:
+            checked[key] = _SCENARIO_SCALARS[key](f"{where}.{key}", value)
+        elif key in _SCENARIO_TABLES:
+            schema, _ = _SCENARIO_TABLES[key]
+            checked[key] = _table(f"{where}.{key}", value, schema, required=False)
+        else:
+            raise ScenarioError(
+                f"{where}: unknown key {key!r}; expected some of {_scenario_keys()}."
+                + did_you_mean(key, _scenario_keys())
+            )
+    return checked
+
+
+def _build_scenario(where: str, name: str, defaults: dict, own: dict) -> Scenario:
+    merged: dict[str, Any] = {}
+    for key in _SCENARIO_SCALARS:
+        if key in own:
+            merged[key] = own[key]
+        elif key in defaults:
+            merged[key] = defaults[key]
+    for key, (_, cls) in _SCENARIO_TABLES.items():
+        if key in defaults or key in own:
+            merged[key] = cls(**{**defaults.get(key, {}), **own.get(key, {})})
+    scenario = Scenario(name=name, **merged)
+    _check_feasible(where, scenario)
+    return scenario
+
+
+def _check_feasible(where: str, s: Scenario) -> None:
+    """Catch settings that cannot produce a world (so that sampling never loops forever)."""
+    width, height = s.room
+    diag = math.hypot(width, height)
+    if s.goal_distance[0] > 0.9 * diag:
+        raise ScenarioError(
+            f"{where}.goal_distance: low end {s.goal_distance[0]} m cannot fit in a "
+            f"{width} x {height} m room"
+        )
+    if s.pedestrians.waypoints[1] > 8:
+        raise ScenarioError(f"{where}.pedestrians.waypoints: at most 8 per walker, got {s.pedestrians.waypoints}")
+    if min(width, height) < 2.0:
+        raise ScenarioError(f"{where}.room: needs at least 2 m on each side, got {s.room}")
+    if s.doorway is not None:
+        d = s.doorway
+        if d.position[0] <= 0.0 or d.position[1] >= 1.0:
+            raise ScenarioError(f"{where}.doorway.position: expected fractions in (0, 1), got {d.position}")
+        if d.width[1] + 2 * d.margin >= height:
+            raise ScenarioError(f"{where}.doorway: opening plus margins exceed the room height {height}")
+    if s.blockade is not None and s.blockade.length[1] + 2 * s.blockade.gap >= max(width, height):
+        raise ScenarioError(f"{where}.blockade: the row and its gaps cannot fit in the room {s.room}")
+
+
+def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> ScenarioSet:
+    """Validate the parsed TOML ``data`` of a scenario file and build the :class:`ScenarioSet`."""
+    for key in data:
+        if key not in _TOP:
+            raise ScenarioError(
+                f"{source}: unknown top-level key {key!r}; expected some of {list(_TOP)}."
+                + did_you_mean(key, _TOP)
+            )
+    version = data.get("schema_version", SCHEMA_VERSION)
+    if version != SCHEMA_VERSION:
+        raise ScenarioError(f"{source}: schema_version {version!r} is not supported; expected {SCHEMA_VERSION}")
+    robot = RobotConfig(**_table(f"{source}: [robot]", data.get("robot", {}), _ROBOT, False))
+    lidar = LidarConfig(**_table(f"{source}: [lidar]", data.get("lidar", {}), _LIDAR, False))
+    if lidar.fov_deg[1] - lidar.fov_deg[0] > 360.0 or lidar.fov_deg[0] == lidar.fov_deg[1]:
+        raise ScenarioError(f"{source}: [lidar].fov_deg must span (0, 360] degrees, got {lidar.fov_deg}")
+    rewards = RewardConfig(**_table(f"{source}: [rewards]", data.get("rewards", {}), _REWARDS, False))
+    social = SocialForceConfig(
+        **_table(f"{source}: [social_force]", data.get("social_force", {}), _SOCIAL, False)
+    )
+    curriculum = _table(
+        f"{source}: [curriculum]", data.get("curriculum", {}), {"order": _names, "stress": _names}, False
+    )
+    defaults = _check_scenario_table(f"{source}: [defaults]", data.get("defaults", {}))
+    tables = data.get("scenarios", {})
+    if not isinstance(tables, Mapping) or not tables:
+        raise ScenarioError(f"{source}: expected at least one [scenarios.<name>] table")
+    scenarios: dict[str, Scenario] = {}
+    for name, table in tables.items():
+        where = f"{source}: [scenarios.{name}]"
+        scenarios[name] = _build_scenario(where, name, defaults, _check_scenario_table(where, table))
+    return ScenarioSet(
+        scenarios=scenarios,
+        robot=robot,
+        lidar=lidar,
+        rewards=rewards,
+        social_force=social,
+        curriculum=curriculum.get("order", ()),
+        stress=curriculum.get("stress", ()),
+        source=source,
+    )
+
+
+@lru_cache(maxsize=16)
+def _load_cached(path: str, mtime_ns: int) -> ScenarioSet:
+    text = Path(path).read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    return parse_scenarios(data, source=path)
+
+
+def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
+    """Load a scenario file (default: the packaged ``envs/indoor.toml``).
+
+    ``path`` may be a file path, the name of a packaged file (``"indoor"``), or an already built
+    :class:`ScenarioSet`, which is returned as is. Files are parsed once and cached by path and
+    modification time, so many envs share one parsed copy.
+    """
+    if isinstance(path, ScenarioSet):
+        return path
+    if path is None:
+        resolved = scenario_path("indoor")
+    else:
+        resolved = Path(path)
+        if not resolved.is_file() and resolved.suffix in ("", ".toml") and len(resolved.parts) == 1:
+            resolved = scenario_path(str(path))
+    if not resolved.is_file():
+        raise FileNotFoundError(f"scenario file {str(resolved)!r} does not exist")
+    resolved = resolved.resolve()
+    return _load_cached(str(resolved), resolved.stat().st_mtime_ns)

@@ -1,0 +1,152 @@
+"""Lidar ray casting of the indoor env: exact against a brute-force reference, culling, noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from msviper_gym.envs.indoor import IndoorEnv, WorldLayout, load_scenarios, sample_layout
+from msviper_gym.envs.indoor.lidar import beam_tables, cast_scan
+from msviper_gym.sensors import LidarSpec
+
+
+def reference_scan(layout: WorldLayout, spec: LidarSpec) -> np.ndarray:
+    """Every beam against every object (no culling), in world coordinates, float64."""
+    x, y, th = layout.robot
+    ang = spec.angles + th
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (B, 2)
+    best = np.full(spec.n_beams, spec.max_range)
+    for ax, ay, bx, by, _nx, _ny in layout.segments:
+        # solve p + t d = a + u (b - a)
+        e = np.array([bx - ax, by - ay])
+        w = np.array([ax - x, ay - y])
+        den = d[:, 0] * e[1] - d[:, 1] * e[0]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t = (w[0] * e[1] - w[1] * e[0]) / den
+            u = (w[0] * d[:, 1] - w[1] * d[:, 0]) / den
+        ok = (den != 0) & (t >= 0) & (u >= 0) & (u <= 1)
+        best = np.where(ok & (t < best), t, best)
+    discs = [tuple(c) for c in layout.circles] + [
+        (*p, r) for p, r in zip(layout.ped_pos, layout.ped_radius, strict=True)
+    ]
+    for cx, cy, r in discs:
+        c = np.array([cx - x, cy - y])
+        if c @ c <= r * r:  # the sensor inside a circle: every beam reads 0
+            best[:] = 0.0
+            continue
+        proj = d @ c
+        disc = r * r - (c @ c - proj**2)
+        with np.errstate(invalid="ignore"):
+            t = np.maximum(proj - np.sqrt(disc), 0.0)
+        ok = (disc >= 0) & (proj > 0)
+        best = np.where(ok & (t < best), t, best)
+    return best
+
+
+def cast(layout: WorldLayout, spec: LidarSpec) -> np.ndarray:
+    cos, sin, params = beam_tables(spec)
+    out = np.empty(spec.n_beams)
+    cast_scan(layout.robot, layout.segments, layout.segments.shape[0], layout.circles,
+              layout.circles.shape[0], layout.ped_pos, layout.ped_radius,
+              layout.ped_pos.shape[0], cos, sin, params, out)
+    return out
+
+
+@pytest.mark.parametrize("scenario", ["static", "pedestrians", "crowd", "blockade", "doorway"])
+def test_scan_matches_brute_force_on_sampled_worlds(scenario: str) -> None:
+    scenarios = load_scenarios()
+    rng = np.random.default_rng(7)
+    spec = scenarios.lidar.spec()
+    for _ in range(25):
+        layout = sample_layout(scenarios.get(scenario), scenarios.robot, rng)
+        # look from a few random free poses as well as the start pose
+        layout.robot[2] = rng.uniform(-math.pi, math.pi)
+        np.testing.assert_allclose(cast(layout, spec), reference_scan(layout, spec), rtol=0, atol=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=st.floats(0.5, 5.5), y=st.floats(0.5, 5.5), th=st.floats(-math.pi, math.pi),
+    cx=st.floats(-1.0, 7.0), cy=st.floats(-1.0, 7.0), r=st.floats(0.05, 2.5),
+    ax=st.floats(-1.0, 7.0), ay=st.floats(-1.0, 7.0), bx=st.floats(-1.0, 7.0), by=st.floats(-1.0, 7.0),
+    n_beams=st.sampled_from([1, 2, 7, 64, 512]),
+    fov=st.sampled_from([(-2 * math.pi / 3, 2 * math.pi / 3), (-math.pi, math.pi), (0.3, 2.0)]),
+)
+def test_scan_matches_brute_force_for_any_geometry(x, y, th, cx, cy, r, ax, ay, bx, by, n_beams, fov) -> None:
+    """Culling by range, facing and angular interval never drops a hit (wrap-around at ±π too).
+
+    The robot stays outside the box: a box's faces are one-sided (seen only from outside).
+    """
+    assume(math.hypot(x - 3.0, y - 3.0) > 0.5)
+    spec = LidarSpec(n_beams=n_beams, fov=fov, max_range=4.0)
+    layout = WorldLayout.build(
+        room=(6.0, 6.0), robot=(x, y, th), goal=(1.0, 1.0), segments=[((ax, ay), (bx, by))],
+        pillars=[(cx, cy, r)], boxes=[((3.0, 3.0), (0.8, 0.5), 0.3)],
+    )
+    np.testing.assert_allclose(cast(layout, spec), reference_scan(layout, spec), rtol=0, atol=1e-9)
+
+
+def test_known_distances_in_an_empty_room() -> None:
+    layout = WorldLayout.build(room=(10.0, 6.0), robot=(2.0, 3.0, 0.0), goal=(8.0, 3.0))
+    spec = LidarSpec(n_beams=3, fov=(-math.pi / 2, math.pi / 2), max_range=10.0)
+    scan = cast(layout, spec)
+    # beam 0 points right (-y): wall y=0 at 3 m; beam 1 ahead: wall x=10 at 8 m; beam 2 left
+    np.testing.assert_allclose(scan, [3.0, 8.0, 3.0], atol=1e-12)
+    short = LidarSpec(n_beams=3, fov=(-math.pi / 2, math.pi / 2), max_range=4.0)
+    np.testing.assert_allclose(cast(layout, short), [3.0, 4.0, 3.0], atol=1e-12)
+
+
+def test_pedestrian_and_pillar_are_seen_as_circles() -> None:
+    layout = WorldLayout.build(
+        room=(10.0, 10.0), robot=(5.0, 5.0, math.pi / 2), goal=(1.0, 1.0),
+        pillars=[(5.0, 7.0, 0.5)], pedestrians=[{"pos": (3.0, 5.0), "radius": 0.3}],
+    )
+    spec = LidarSpec(n_beams=3, fov=(0.0, math.pi / 2), max_range=4.0)
+    scan = cast(layout, spec)
+    # heading +y: beam 0 ahead hits the pillar at 2 - 0.5; beam 2 (left, -x) the pedestrian
+    np.testing.assert_allclose(scan[[0, 2]], [1.5, 1.7], atol=1e-12)
+
+
+def test_back_faces_of_boxes_do_not_change_the_scan() -> None:
+    rng = np.random.default_rng(3)
+    spec = LidarSpec()
+    for _ in range(20):
+        boxes = [((rng.uniform(1, 9), rng.uniform(1, 9)), (rng.uniform(0.2, 2), rng.uniform(0.2, 2)),
+                  rng.uniform(0, math.pi)) for _ in range(6)]
+        one_sided = WorldLayout.build(room=(10.0, 10.0), robot=(5.0, 5.0, rng.uniform(-3, 3)),
+                                      goal=(1, 1), boxes=boxes)
+        two_sided = WorldLayout.build(room=(10.0, 10.0), robot=tuple(one_sided.robot), goal=(1, 1),
+                                      boxes=boxes)
+        two_sided.segments[:, 4:] = 0.0
+        np.testing.assert_array_equal(cast(one_sided, spec), cast(two_sided, spec))
+
+
+def test_noise_and_dropout_are_seeded_and_bounded() -> None:
+    env = IndoorEnv("static", lidar_noise_std=0.05, lidar_dropout=0.1)
+    clean = IndoorEnv("static")
+    obs, _ = env.reset(seed=4)
+    obs_clean, _ = clean.reset(seed=4)
+    scan, ref = obs["scan"], obs_clean["scan"]
+    assert scan.dtype == np.float32
+    assert np.all((scan >= 0) & (scan <= 4.0))
+    dropped = (scan == 4.0) & (ref < 4.0)
+    assert 0.02 < dropped.mean() < 0.25
+    kept = scan < 4.0
+    noise = (scan - ref)[kept & (ref < 3.5) & (ref > 0.5)]
+    assert 0.03 < noise.std() < 0.07
+    again, _ = IndoorEnv("static", lidar_noise_std=0.05, lidar_dropout=0.1).reset(seed=4)
+    np.testing.assert_array_equal(again["scan"], scan)
+    obs2, *_ = env.step(3)
+    assert not np.array_equal(obs2["scan"], scan)  # fresh noise every step
+
+
+def test_lidar_spec_override_changes_the_scan_shape() -> None:
+    env = IndoorEnv("empty", lidar=LidarSpec(n_beams=90, max_range=6.0))
+    obs, _ = env.reset(seed=0)
+    assert obs["scan"].shape == (90,)
+    assert env.observation_space["scan"].high.max() == np.float32(6.0)
+    assert env.lidar_spec.n_beams == 90
