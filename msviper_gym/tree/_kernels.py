@@ -1,0 +1,271 @@
+"""Compiled loops behind :class:`~msviper_gym.tree.DecisionTree`.
+
+Each kernel is written once as plain Python and compiled with ``numba.njit(cache=True)`` when
+numba imports; without numba the same functions run as Python (slow, but identical results).
+The kernels trust their arguments: callers pass only validated trees (child ids in range, no
+cycles) and native float32/float64 observation arrays, so compilation never meets an odd dtype and
+the loops never read out of bounds.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+try:  # pragma: no branch - numba is a dependency; the fallback exists for broken installs
+    import numba as _numba
+    from llvmlite import ir as _ir
+    from numba.core import cgutils as _cgutils
+    from numba.extending import intrinsic as _intrinsic
+
+    def _jit(fn: F) -> F:
+        return _numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+
+    @_intrinsic
+    def _prefetch(typingctx, arr, i, j):  # type: ignore[no-untyped-def]
+        """Hint the CPU to load the cache line of ``arr[i, j]`` (LLVM's ``llvm.prefetch``)."""
+        sig = _numba.types.void(arr, i, j)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            aryty = signature.args[0]
+            ary = context.make_array(aryty)(context, builder, args[0])
+            ptr = _cgutils.get_item_pointer(
+                context, builder, aryty, ary, [args[1], args[2]], wraparound=False
+            )
+            i8p = _ir.IntType(8).as_pointer()
+            i32 = _ir.IntType(32)
+            fnty = _ir.FunctionType(_ir.VoidType(), [i8p, i32, i32, i32])
+            fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p], fnty)
+            # read, high temporal locality, data cache
+            builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    HAVE_NUMBA = True
+except Exception:  # pragma: no cover - exercised only without numba
+    HAVE_NUMBA = False
+
+    def _jit(fn: F) -> F:
+        return fn
+
+    def _prefetch(arr: Any, i: int, j: int) -> None:
+        return None
+
+
+__all__ = [
+    "HAVE_NUMBA",
+    "LOCKSTEP_BLOCK",
+    "apply_rows",
+    "boxes",
+    "fill_paths",
+    "preorder",
+    "route",
+    "route_rows",
+]
+
+#: Rows routed together by :func:`route_rows`.
+LOCKSTEP_BLOCK = 128
+
+
+def _apply_rows_py(X, feature, threshold, left, right, action, want_action, out):  # type: ignore[no-untyped-def]
+    """Route every row of ``X`` to its leaf; write the leaf id (or its action) into ``out``.
+
+    A row goes left at node ``i`` when ``float32(X[row, feature[i]]) <= threshold[i]``, exactly as
+    scikit-learn compares. Returns ``-1``, or the first row that met a NaN on its path (``out``
+    is then incomplete).
+    """
+    n = X.shape[0]
+    for r in range(n):
+        node = 0
+        while left[node] != -1:
+            v = np.float32(X[r, feature[node]])
+            if v <= threshold[node]:
+                node = left[node]
+            elif v > threshold[node]:
+                node = right[node]
+            else:
+                return r
+        if want_action:
+            out[r] = action[node]
+        else:
+            out[r] = node
+    return -1
+
+
+def _route_rows_py(
+    X, kfeat, threshold, kchild, inner, feature, left, right, action, want_action, out
+):  # type: ignore[no-untyped-def]
+    """Route rows in blocks that move down the tree together; same results as ``apply_rows``.
+
+    Observations are wide (213 float64 values are 27 cache lines) and a row reads a handful of
+    them at places that depend on earlier comparisons, so a row-by-row walk waits on one cache
+    miss after another. Here a block of rows advances one level per pass, with no branch on the
+    comparison (``kchild[2 * node + (float32(x) > threshold[node])]``), and as soon as a row's
+    next node is known the line holding its next feature is prefetched; the root's line of the
+    next block is prefetched too. Rows drop out of the pass when they reach a leaf (``inner`` is 0
+    there). A block whose paths met a NaN is redone by ``apply_rows``, which reports the first
+    such row. Returns ``-1`` or that row. The root must not be a leaf.
+    """
+    n = X.shape[0]
+    node = np.zeros(LOCKSTEP_BLOCK, dtype=np.int64)
+    active = np.zeros(LOCKSTEP_BLOCK, dtype=np.int64)
+    f0 = kfeat[0]
+    for s in range(0, n, LOCKSTEP_BLOCK):
+        m = min(LOCKSTEP_BLOCK, n - s)
+        for r in range(s + LOCKSTEP_BLOCK, min(s + 2 * LOCKSTEP_BLOCK, n)):
+            _prefetch(X, r, f0)
+        for k in range(m):
+            node[k] = 0
+            active[k] = k
+        count = m
+        bad = False
+        while count > 0:
+            kept = 0
+            for q in range(count):
+                k = active[q]
+                nd = node[k]
+                v = np.float32(X[s + k, kfeat[nd]])
+                bad |= v != v
+                nxt = kchild[2 * nd + (v > threshold[nd])]
+                node[k] = nxt
+                _prefetch(X, s + k, kfeat[nxt])
+                active[kept] = k
+                kept += inner[nxt]
+            count = kept
+        if bad:
+            r = apply_rows(
+                X[s : s + m], feature, threshold, left, right, action, want_action, out[s : s + m]
+            )
+            if r >= 0:
+                return s + r
+            continue
+        if want_action:
+            for k in range(m):
+                out[s + k] = action[node[k]]
+        else:
+            for k in range(m):
+                out[s + k] = node[k]
+    return -1
+
+
+def _preorder_py(left, right, order, parent, depth):  # type: ignore[no-untyped-def]
+    """Depth-first (left child first) walk from node 0, without recursion.
+
+    ``order``, ``parent`` and ``depth`` are int64 arrays of the tree's length, filled in place;
+    ``parent``/``depth`` must arrive filled with ``-1`` (they mark unvisited nodes). Child ids must
+    already be known to lie in ``[-1, n)``. Returns ``(count, bad_child, bad_parent)``: ``count``
+    nodes were reached, listed in ``order[:count]``; when a node is met a second time (the root
+    as a child, a cycle, or a node shared by two parents) the walk stops and ``bad_child`` is that
+    node and ``bad_parent`` the node that pointed at it again, else both are ``-1``.
+    """
+    stack = np.empty(left.shape[0] + 1, dtype=np.int64)
+    top = 0
+    stack[0] = 0
+    parent[0] = -1
+    depth[0] = 0
+    count = 0
+    while top >= 0:
+        node = stack[top]
+        top -= 1
+        order[count] = node
+        count += 1
+        if left[node] == -1:
+            continue
+        # push right first so the left subtree is listed first
+        for child in (right[node], left[node]):
+            if depth[child] != -1:  # already reached (the root has depth 0)
+                return count, child, node
+            depth[child] = depth[node] + 1
+            parent[child] = node
+            top += 1
+            stack[top] = child
+    return count, -1, -1
+
+
+def _fill_paths_py(leaves, parent, depth, indptr, indices):  # type: ignore[no-untyped-def]
+    """Write each row's root-to-leaf node ids into the CSR ``indices`` (``indptr`` prefilled)."""
+    for r in range(leaves.shape[0]):
+        node = leaves[r]
+        k = indptr[r] + depth[node]
+        while node != -1:
+            indices[k] = node
+            k -= 1
+            node = parent[node]
+
+
+def _boxes_py(order, count, feature, threshold, left, right, lower, upper):  # type: ignore[no-untyped-def]
+    """Fill the per-node feature boxes (rows of ``lower``/``upper``) in preorder.
+
+    The root's row must hold ``-inf``/``+inf``. Going left tightens the upper bound
+    (``x <= thr``), going right the lower bound (``x > thr``).
+    """
+    for k in range(count):
+        node = order[k]
+        if left[node] == -1:
+            continue
+        f = feature[node]
+        t = threshold[node]
+        a = left[node]
+        b = right[node]
+        lower[a, :] = lower[node, :]
+        upper[a, :] = upper[node, :]
+        lower[b, :] = lower[node, :]
+        upper[b, :] = upper[node, :]
+        if t < upper[a, f]:
+            upper[a, f] = t
+        if t > lower[b, f]:
+            lower[b, f] = t
+
+
+apply_rows = _jit(_apply_rows_py)
+route_rows = _jit(_route_rows_py)
+preorder = _jit(_preorder_py)
+fill_paths = _jit(_fill_paths_py)
+boxes = _jit(_boxes_py)
+
+
+_ROUTE_FAILED: list[str] = []
+
+
+def route(
+    X, kfeat, threshold, kchild, inner, feature, left, right, action, want_action, out
+) -> int:  # type: ignore[no-untyped-def]
+    """Run :func:`route_rows`, or :func:`apply_rows` where the former cannot be compiled.
+
+    The block kernel uses an LLVM prefetch intrinsic; should a platform refuse to build it, the
+    plain row-by-row kernel (same results, slower) takes over and a warning says so once.
+    """
+    if not _ROUTE_FAILED:
+        try:
+            return int(
+                route_rows(
+                    X,
+                    kfeat,
+                    threshold,
+                    kchild,
+                    inner,
+                    feature,
+                    left,
+                    right,
+                    action,
+                    want_action,
+                    out,
+                )
+            )
+        except Exception as exc:  # pragma: no cover - only where numba cannot build the kernel
+            if HAVE_NUMBA and not isinstance(exc, _numba.core.errors.NumbaError | RuntimeError):
+                raise
+            _ROUTE_FAILED.append(repr(exc))
+            warnings.warn(
+                f"msviper_gym.tree: the block prediction kernel could not be compiled ({exc!r}); "
+                "using the row-by-row kernel",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+    return int(apply_rows(X, feature, threshold, left, right, action, want_action, out))
