@@ -1,4 +1,5 @@
-"""Locate the data files that ship with msviper-gym: ``registry.toml`` and ``envs/*.toml``.
+"""Locate the data files that ship with msviper-gym: ``registry.toml``, ``envs/*.toml`` and the
+trained experts in ``experts/<name>/`` (``expert.zip`` plus its ``manifest.json``).
 
 In a wheel they live in ``msviper_gym/_data`` (force-included at build time, see
 ``pyproject.toml``). In a source checkout or an editable install they live at the top of the
@@ -11,7 +12,7 @@ from pathlib import Path
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
-__all__ = ["data_dir", "registry_path", "scenario_path"]
+__all__ = ["data_dir", "expert_path", "registry_path", "scenario_path", "shipped_experts"]
 
 
 def data_dir() -> Path:
@@ -41,4 +42,23 @@ def scenario_path(name: str) -> Path:
     if not path.is_file():
         known = sorted(p.name for p in (data_dir() / "envs").glob("*.toml"))
         raise FileNotFoundError(f"no scenario file {name!r} in {path.parent}; known: {known}")
+    return path
+
+
+def shipped_experts() -> list[str]:
+    """Names of the experts that ship with the package (folders of ``experts/``)."""
+    root = data_dir() / "experts"
+    return sorted(p.name for p in root.iterdir() if (p / "expert.zip").is_file()) if root.is_dir() else []
+
+
+def expert_path(name: str) -> Path:
+    """Return the path of the shipped expert ``experts/<name>/expert.zip``."""
+    path = data_dir() / "experts" / name / "expert.zip"
+    if not path.is_file():
+        from msviper_gym.errors import did_you_mean
+
+        known = shipped_experts()
+        raise FileNotFoundError(
+            f"no shipped expert {name!r} (looked for {path}); known: {known}." + did_you_mean(name, known)
+        )
     return path

@@ -20,6 +20,8 @@ __all__ = ["build_parser", "main"]
 # Command group -> module that registers it.
 _COMMANDS: dict[str, str] = {
     "tree": "msviper_gym.cli.tree",
+    "distill": "msviper_gym.cli.distill",
+    "train": "msviper_gym.cli.train",
 }
 
 

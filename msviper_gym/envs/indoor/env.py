@@ -194,6 +194,11 @@ class IndoorEnv(gym.Env[dict[str, Any], np.int64]):
         self._started = False
 
     @property
+    def dt(self) -> float:
+        """Simulated seconds per step (the robot's control period)."""
+        return float(self.robot.dt)
+
+    @property
     def scenario(self) -> str:
         """The scenario of the current (or next) episode."""
         return self.sim.scenario_names[0]

@@ -114,6 +114,12 @@ def _int(low: int | None = None):
     return check
 
 
+def _int_list(where: str, value: Any) -> tuple[int, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"{where}: expected a list of integers, got {value!r} ({_type_name(value)})")
+    return tuple(_int(1)(f"{where}[{i}]", v) for i, v in enumerate(value))
+
+
 def _range(low: float | None = None):
     def check(where: str, value: Any) -> Range:
         if isinstance(value, (list, tuple)):
@@ -392,6 +398,9 @@ class ScenarioSet:
     social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
     curriculum: tuple[str, ...] = ()
     stress: tuple[str, ...] = ()
+    #: Training budget (env steps) of each curriculum stage, in ``curriculum`` order; empty
+    #: when the file gives none.
+    timesteps: tuple[int, ...] = ()
     source: str = "<code>"
 
     def __post_init__(self) -> None:
@@ -407,6 +416,15 @@ class ScenarioSet:
                         f"{self.source}: {group} names unknown scenario {name!r}; "
                         f"defined: {self.names}." + did_you_mean(name, self.names)
                     )
+        if self.timesteps and len(self.timesteps) != len(self.curriculum):
+            raise ScenarioError(
+                f"{self.source}: curriculum.timesteps has {len(self.timesteps)} budgets for "
+                f"{len(self.curriculum)} stages {list(self.curriculum)}; give one per stage"
+            )
+        if any(t <= 0 for t in self.timesteps):
+            raise ScenarioError(
+                f"{self.source}: curriculum.timesteps must be positive, got {list(self.timesteps)}"
+            )
 
     @property
     def names(self) -> list[str]:
@@ -595,7 +613,7 @@ def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> Scenario
         **_table(f"{source}: [social_force]", data.get("social_force", {}), _SOCIAL, False)
     )
     curriculum = _table(
-        f"{source}: [curriculum]", data.get("curriculum", {}), {"order": _names, "stress": _names}, False
+        f"{source}: [curriculum]", data.get("curriculum", {}), {"order": _names, "stress": _names, "timesteps": _int_list}, False
     )
     defaults = _check_scenario_table(f"{source}: [defaults]", data.get("defaults", {}))
     tables = data.get("scenarios", {})
@@ -613,6 +631,7 @@ def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> Scenario
         social_force=social,
         curriculum=curriculum.get("order", ()),
         stress=curriculum.get("stress", ()),
+        timesteps=curriculum.get("timesteps", ()),
         source=source,
     )
 

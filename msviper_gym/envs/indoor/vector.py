@@ -133,6 +133,11 @@ class IndoorVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------------------------------
     @property
+    def dt(self) -> float:
+        """Simulated seconds per step (the robot's control period)."""
+        return float(self.robot.dt)
+
+    @property
     def scenario_names(self) -> list[str]:
         """The scenario of each sub-env's current (or next) episode."""
         return list(self.sim.scenario_names)

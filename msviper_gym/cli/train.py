@@ -1,0 +1,79 @@
+"""``msviper train``: curriculum PPO training of an expert (see :mod:`msviper_gym.training`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+
+def _budgets(text: str) -> int | list[int] | dict[str, int]:
+    """Parse ``200000``, ``100000,200000,...`` or ``empty=100000,static=200000``."""
+    try:
+        if "=" in text:
+            pairs = (item.split("=", 1) for item in text.split(","))
+            return {name.strip(): int(value) for name, value in pairs}
+        if "," in text:
+            return [int(value) for value in text.split(",")]
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected N, N1,N2,... or stage=N,...; got {text!r}"
+        ) from None
+
+
+def register(subparsers: Any) -> None:
+    """Add ``msviper train``."""
+    parser = subparsers.add_parser(
+        "train",
+        help="train a PPO expert over an env's curriculum",
+        description=(
+            "Train a stable-baselines3 PPO expert in the env's curriculum stages, each stage "
+            "starting from the previous stage's policy; writes expert.zip and manifest.json."
+        ),
+    )
+    parser.add_argument("--env", required=True, help="registered env id, e.g. MSViper/Indoor-v0")
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument(
+        "--timesteps",
+        type=_budgets,
+        default=None,
+        help="per-stage budget: N for all, N1,N2,... in order, or stage=N,... "
+        "(default: the scenario file's [curriculum] timesteps)",
+    )
+    parser.add_argument("--stages", default=None, help="comma-separated stage order (default: the curriculum)")
+    parser.add_argument("--n-envs", type=int, default=8, help="parallel envs (default 8)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-episodes", type=int, default=100, help="end-of-stage evaluation episodes")
+    parser.add_argument("--action-set", choices=["standard", "expanded"], default=None)
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from msviper_gym.training import curriculum_stages, default_budgets, train_expert
+
+    order = args.stages.split(",") if args.stages else None
+    budgets = args.timesteps if args.timesteps is not None else default_budgets(args.env)
+    stages = curriculum_stages(args.env, budgets, order=order)
+    env_kwargs = {"action_set": args.action_set} if args.action_set else {}
+    result = train_expert(
+        args.env,
+        args.out,
+        stages=stages,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        eval_episodes=args.eval_episodes,
+        env_kwargs=env_kwargs,
+        progress=not args.no_progress,
+    )
+    for stage in result.manifest["stages"]:
+        summary = stage["evaluation"]
+        print(
+            f"{stage['scenario']:>12}: {stage['timesteps']:>9} steps  "
+            f"success {summary['success_rate']:.0%}  collision {summary['collision_rate']:.0%}  "
+            f"reward/ts {summary['reward_per_timestep']:.3f}"
+        )
+    print(f"expert: {result.model_path}\nmanifest: {result.manifest_path}")
+    print(json.dumps({"wall_seconds": result.manifest["wall_seconds"]}))
+    return 0

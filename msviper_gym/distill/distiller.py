@@ -1,0 +1,750 @@
+"""The distiller: Algorithm 1 of the paper (MSVIPER), with VIPER, SSVIPER and BC as settings.
+
+:class:`Distiller` is a scikit-learn style estimator. Its constructor only stores settings;
+:meth:`Distiller.fit` validates them and runs, top to bottom::
+
+    D <- {}
+    for scenario e in E:                         # scenarios, in order (repetition allowed)
+        for i in 1..N:                           # n_iter
+            D_i <- M trajectories of length l_t in e, acted by the expert / the student /
+                   a beta-mixture (rollout_policy), labelled by the expert (DAgger)
+            D   <- D ∪ D_i                       # appended to disk when run_dir is set
+            D'  <- n_s samples drawn from D      # sample_size, capped by max_samples
+            tree_i <- CART(D', sample_weight=w)  # weighting: none / q_gap / logprob_gap
+            evaluate tree_i for n_cv trials      # held-out seeds, eval_scenarios
+    return the best tree_i by mean episode reward (selection: best-of-all or successive halving)
+
+Every random number of iteration ``t`` comes from seeds derived from ``(seed, t)``, never from a
+generator carried between iterations, and the student an iteration acts with is the previous
+iteration's tree as saved. So a run resumed from its run directory (``fit(..., resume=True)``)
+gives exactly the result of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.base import BaseEstimator
+
+from msviper_gym.distill.dataset import AggregatedDataset, Chunk
+from msviper_gym.distill.rundir import RunDir, RunDirError
+from msviper_gym.distill.weighting import check_weighting, resolve_weighting, weights_from_gap
+from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.evaluation import angular_fractions, episode_metrics, summarize
+from msviper_gym.experts import Expert, as_expert
+from msviper_gym.rollouts import (
+    BetaMixture,
+    ExpertActor,
+    RolloutEngine,
+    Rollouts,
+    StudentActor,
+    as_env_factory,
+    check_backend,
+    describe_factory,
+    env_attr,
+    env_horizon,
+)
+
+__all__ = [
+    "ROLLOUT_POLICIES",
+    "SELECTIONS",
+    "WEIGHT_APPLICATIONS",
+    "Distiller",
+    "DistillerParamError",
+    "derive_seed",
+]
+
+ROLLOUT_POLICIES = ("expert", "student", "beta")
+SELECTIONS = ("best", "halving")
+WEIGHT_APPLICATIONS = ("sample_weight", "resample")
+SCENARIO_SUBSETS = ("all", "final")
+CRITERIA = ("gini", "entropy", "log_loss")
+
+# Seed streams (see derive_seed). Training episodes get seeds below _TRAIN_SPAN (+ M), evaluation
+# episodes at or above _EVAL_BASE, so the two never share an episode.
+_STREAM_ROLLOUT, _STREAM_SAMPLE, _STREAM_CART, _STREAM_EVAL = 1, 2, 3, 4
+_TRAIN_SPAN = 2**30
+_EVAL_BASE = 2**31
+# Settings that do not change a run's result, so a resume may change them.
+_NOT_PINNED = ("verbose", "n_workers", "run_dir", "backend")
+
+
+class DistillerParamError(MsviperError, ValueError):
+    """A Distiller setting with an invalid value."""
+
+
+def derive_seed(seed: int, *keys: int) -> int:
+    """A 32-bit seed derived from ``seed`` and integer ``keys`` (numpy ``SeedSequence``)."""
+    return int(np.random.SeedSequence([int(seed), *map(int, keys)]).generate_state(1, np.uint32)[0])
+
+
+def _choice(name: str, value: Any, valid: Sequence[str]) -> None:
+    if value not in valid:
+        raise DistillerParamError(
+            f"{name}={value!r} is not valid; expected one of {list(valid)}."
+            + did_you_mean(str(value), valid)
+        )
+
+
+def _positive_int(name: str, value: Any, *, allow_none: bool = False, minimum: int = 1) -> None:
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        expected = f"an integer >= {minimum}" + (" or None" if allow_none else "")
+        raise DistillerParamError(f"{name} must be {expected}, got {value!r}")
+
+
+class Distiller(BaseEstimator):
+    """Distil an expert policy into a decision tree (VIPER / SSVIPER / MSVIPER / BC).
+
+    Parameters (the paper's symbols in brackets)
+    ----------
+    scenarios:
+        The ordered scenario list [E], repetition allowed. ``None``: the env's curriculum (the
+        factory's ``scenario_names()``) or, for an env without scenarios, its one default.
+    scenario_subset:
+        ``"all"`` uses E as given; ``"final"`` only its last scenario (SSVIPER, VIPER, BC).
+    n_iter:
+        Iterations per scenario [N].
+    n_trajectories:
+        Trajectories collected per iteration [M].
+    trajectory_length:
+        Steps per trajectory at most [l_t]; ``None``: the env's ``max_episode_steps`` (else 1000).
+    sample_size:
+        Samples drawn from D to train each tree [n_s]; ``None``: all of D.
+    max_samples:
+        Cap on the training set drawn from D (VIPER's 200,000); ``None``: no cap.
+    n_eval_episodes:
+        Evaluation trials per candidate tree [n_cv], spread round-robin over ``eval_scenarios``
+        and reset with held-out seeds (never used for training); the same seeds for every
+        candidate.
+    eval_scenarios:
+        Scenarios to evaluate on: a list, ``"final"`` (the last of E), or ``"all"``/``None``
+        (every distinct scenario of the, possibly subset, E).
+    eval_max_steps:
+        Step cap of an evaluation episode; ``None``: the env's ``max_episode_steps``, else l_t.
+    rollout_policy:
+        Who acts while collecting: ``"expert"`` (MSVIPER), ``"student"`` (VIPER: the expert in
+        the first iteration, the latest tree after), or ``"beta"`` (DAgger's mixture).
+    beta:
+        For ``"beta"``: probability that the expert acts at a step. A number ``b`` gives DAgger's
+        schedule ``beta_t = b ** t`` (t = iteration, so the first is all expert); a sequence
+        gives ``beta_t = beta[min(t, len - 1)]``.
+    weighting:
+        ``"none"``, ``"q_gap"`` (DQN), ``"logprob_gap"`` (PPO/A2C) or ``"auto"`` (by the
+        expert's capability); see :mod:`msviper_gym.distill.weighting`.
+    weight_epsilon:
+        Floor of every weight, so no state gets weight 0.
+    weight_application:
+        ``"sample_weight"`` (weights passed to CART's ``fit``) or ``"resample"`` (D' drawn
+        with probability proportional to weight, with replacement, as VIPER's code does).
+    max_depth, min_samples_leaf, max_leaf_nodes, criterion, ccp_alpha:
+        CART settings (:class:`sklearn.tree.DecisionTreeClassifier`).
+    selection:
+        ``"best"``: every candidate gets ``n_eval_episodes`` trials, the best mean reward wins
+        (ties: the earlier). ``"halving"``: successive halving: every candidate gets
+        ``halving_min_episodes`` trials when trained, then the better half gets twice as many
+        trials, and so on, up to ``n_eval_episodes``.
+    halving_min_episodes:
+        First-round trials for ``"halving"``; ``None``: ``n_eval_episodes / 2**rounds``.
+    backend, n_workers:
+        Rollout backend (``"inprocess"``, ``"process"``, ``"ray"``) and its workers. Neither
+        changes the result, so a resumed run may use others.
+    seed:
+        Seed of everything random in the run.
+    run_dir:
+        Directory to save every iteration to (and resume from); ``None``: nothing saved.
+    verbose:
+        0: silent; 1: progress bar and a line per iteration.
+
+    Attributes (after ``fit``)
+    ----------
+    tree_:
+        :class:`~msviper_gym.policy.TreePolicy` of the selected tree.
+    decision_tree_:
+        The selected :class:`~msviper_gym.tree.DecisionTree`.
+    best_index_:
+        Index of the selected candidate (= iteration).
+    candidates_:
+        Every iteration's tree.
+    history_:
+        One dict per iteration (scenario, iteration, samples, nodes, depth, times, evaluation).
+    selection_:
+        How the winner was chosen (trials and mean reward of each candidate).
+    dataset_:
+        Summary of the aggregated dataset D.
+    scenarios_, eval_scenarios_, weighting_:
+        The resolved scenario lists and weighting.
+    """
+
+    def __init__(
+        self,
+        *,
+        scenarios: Sequence[str | None] | None = None,
+        scenario_subset: str = "all",
+        n_iter: int = 10,
+        n_trajectories: int = 10,
+        trajectory_length: int | None = None,
+        sample_size: int | None = 30_000,
+        max_samples: int | None = None,
+        n_eval_episodes: int = 20,
+        eval_scenarios: Sequence[str | None] | str | None = None,
+        eval_max_steps: int | None = None,
+        rollout_policy: str = "expert",
+        beta: float | Sequence[float] = 0.5,
+        weighting: str = "none",
+        weight_epsilon: float = 1e-3,
+        weight_application: str = "sample_weight",
+        max_depth: int | None = None,
+        min_samples_leaf: int = 1,
+        max_leaf_nodes: int | None = None,
+        criterion: str = "gini",
+        ccp_alpha: float = 0.0,
+        selection: str = "best",
+        halving_min_episodes: int | None = None,
+        backend: str = "inprocess",
+        n_workers: int | None = None,
+        seed: int = 0,
+        run_dir: str | None = None,
+        verbose: int = 0,
+    ) -> None:
+        self.scenarios = scenarios
+        self.scenario_subset = scenario_subset
+        self.n_iter = n_iter
+        self.n_trajectories = n_trajectories
+        self.trajectory_length = trajectory_length
+        self.sample_size = sample_size
+        self.max_samples = max_samples
+        self.n_eval_episodes = n_eval_episodes
+        self.eval_scenarios = eval_scenarios
+        self.eval_max_steps = eval_max_steps
+        self.rollout_policy = rollout_policy
+        self.beta = beta
+        self.weighting = weighting
+        self.weight_epsilon = weight_epsilon
+        self.weight_application = weight_application
+        self.max_depth = max_depth
+        self.min_samples_leaf = min_samples_leaf
+        self.max_leaf_nodes = max_leaf_nodes
+        self.criterion = criterion
+        self.ccp_alpha = ccp_alpha
+        self.selection = selection
+        self.halving_min_episodes = halving_min_episodes
+        self.backend = backend
+        self.n_workers = n_workers
+        self.seed = seed
+        self.run_dir = run_dir
+        self.verbose = verbose
+
+    # ------------------------------------------------------------------ validation
+    def _validate_params(self) -> None:
+        _choice("scenario_subset", self.scenario_subset, SCENARIO_SUBSETS)
+        _choice("rollout_policy", self.rollout_policy, ROLLOUT_POLICIES)
+        _choice("weight_application", self.weight_application, WEIGHT_APPLICATIONS)
+        _choice("criterion", self.criterion, CRITERIA)
+        _choice("selection", self.selection, SELECTIONS)
+        check_weighting(self.weighting)
+        try:
+            check_backend(self.backend)
+        except MsviperError as exc:
+            raise DistillerParamError(str(exc)) from None
+        for name in ("n_iter", "n_trajectories", "n_eval_episodes", "min_samples_leaf"):
+            _positive_int(name, getattr(self, name))
+        for name in (
+            "trajectory_length",
+            "sample_size",
+            "max_samples",
+            "eval_max_steps",
+            "n_workers",
+            "halving_min_episodes",
+            "max_depth",
+        ):
+            _positive_int(name, getattr(self, name), allow_none=True)
+        _positive_int("max_leaf_nodes", self.max_leaf_nodes, allow_none=True, minimum=2)
+        _positive_int("seed", self.seed, minimum=0)
+        if not (isinstance(self.weight_epsilon, int | float) and self.weight_epsilon > 0):
+            raise DistillerParamError(f"weight_epsilon must be > 0, got {self.weight_epsilon!r}")
+        if not (isinstance(self.ccp_alpha, int | float) and self.ccp_alpha >= 0):
+            raise DistillerParamError(f"ccp_alpha must be >= 0, got {self.ccp_alpha!r}")
+        betas = [self.beta] if isinstance(self.beta, int | float) else list(self.beta)
+        if not betas or any(not isinstance(b, int | float) or not 0 <= b <= 1 for b in betas):
+            raise DistillerParamError(
+                f"beta must be a probability or a non-empty sequence of them, got {self.beta!r}"
+            )
+        if self.scenarios is not None and (
+            isinstance(self.scenarios, str) or len(self.scenarios) == 0
+        ):
+            raise DistillerParamError(
+                f"scenarios must be a non-empty list of names, got {self.scenarios!r}"
+                + (" (a single name? use [name])" if isinstance(self.scenarios, str) else "")
+            )
+        if isinstance(self.eval_scenarios, str) and self.eval_scenarios not in ("all", "final"):
+            raise DistillerParamError(
+                f"eval_scenarios must be 'all', 'final' or a list of names, got "
+                f"{self.eval_scenarios!r}; use [name] for a single scenario"
+            )
+
+    def _beta_at(self, t: int) -> float:
+        if isinstance(self.beta, int | float):
+            return float(self.beta) ** t
+        betas = list(self.beta)
+        return float(betas[min(t, len(betas) - 1)])
+
+    # ------------------------------------------------------------------ fit
+    def fit(
+        self, expert: Any, make_env: Any = None, *, env_id: str | None = None, resume: bool = False
+    ) -> Distiller:
+        """Run the distillation; return ``self`` with ``tree_`` and the other learned attributes.
+
+        Parameters
+        ----------
+        expert:
+            Anything :func:`~msviper_gym.experts.as_expert` accepts (an SB3 model, the path of
+            its ``.zip``, a batched callable, an Expert).
+        make_env:
+            A factory ``make_env(scenario, seed) -> Env`` or an env id.
+        env_id:
+            An env id, instead of ``make_env``.
+        resume:
+            Continue the run saved in ``run_dir`` from its last finished iteration (it must have
+            been started with the same settings); a ``run_dir`` without a run starts fresh.
+        """
+        start_wall = time.perf_counter()
+        # ---- validate everything before any work
+        self._validate_params()
+        if (make_env is None) == (env_id is None):
+            raise DistillerParamError(
+                "give exactly one of make_env (a factory or env id) and env_id"
+            )
+        run = RunDir(self.run_dir) if self.run_dir is not None else None
+        if run is None and resume:
+            raise DistillerParamError(
+                "resume=True needs run_dir, the directory of the run to resume"
+            )
+        if run is not None:
+            run.ensure_writable()
+            if run.exists() and not resume:
+                raise RunDirError(
+                    f"{str(run.path)!r} already holds a distillation run; resume it (resume=True, "
+                    "CLI --resume) or choose an empty directory"
+                )
+        factory = as_env_factory(make_env if make_env is not None else env_id)
+        expert = as_expert(expert)
+        weighting = resolve_weighting(self.weighting, expert)
+        scenarios = self._resolve_scenarios(factory)
+        if self.eval_scenarios is None or self.eval_scenarios == "all":
+            eval_scenarios = list(dict.fromkeys(scenarios))
+        elif self.eval_scenarios == "final":
+            eval_scenarios = scenarios[-1:]
+        else:
+            eval_scenarios = list(self.eval_scenarios)
+        if not eval_scenarios:
+            raise DistillerParamError("eval_scenarios must not be empty")
+        env = _probe_envs(factory, [*scenarios, *eval_scenarios], expert, int(self.seed))
+        # l_t and the evaluation step cap, per scenario
+        l_t = {e: int(self.trajectory_length or env.horizons[e] or 1000) for e in scenarios}
+        eval_steps = {
+            e: int(self.eval_max_steps or env.horizons[e] or self.trajectory_length or 1000)
+            for e in eval_scenarios
+        }
+        plan = [(scenario, i) for scenario in scenarios for i in range(self.n_iter)]
+        n_first = self._first_round_trials(len(plan))
+        config = self._pinned_config(
+            scenarios,
+            eval_scenarios,
+            weighting,
+            [l_t[e] for e in scenarios],
+            [eval_steps[e] for e in eval_scenarios],
+            factory,
+            expert,
+        )
+        state = None
+        if run is not None:
+            state = run.resume(config) if resume else None
+            if state is None:
+                run.start(config)
+
+        # ---- state: D, the candidates, the history (restored on resume)
+        dataset = AggregatedDataset(state.chunks if state else ())
+        trees: list[Any] = list(state.trees) if state else []
+        history: list[dict[str, Any]] = list(state.history) if state else []
+        eval_base = _EVAL_BASE + derive_seed(self.seed, _STREAM_EVAL) % (2**29)
+        trial_cache: dict[int, list[dict[str, Any]]] = {
+            t: row["eval_trials"] for t, row in enumerate(history)
+        }
+        ctx = dict(
+            factory=factory,
+            eval_scenarios=eval_scenarios,
+            eval_base=eval_base,
+            eval_steps=eval_steps,
+            angular=env.angular,
+        )
+
+        from rich.progress import Progress
+
+        with (
+            RolloutEngine(self.backend, self.n_workers) as engine,
+            Progress(disable=not self.verbose, transient=False) as progress,
+        ):
+            task = progress.add_task("distilling", total=len(plan), completed=len(trees))
+            for t, (scenario, i) in enumerate(plan):
+                if t < len(trees):
+                    continue  # committed before the interruption
+                t0 = time.perf_counter()
+                # 1. collect M trajectories of length l_t in scenario e, labelled by the expert
+                actor = self._actor(t, expert, trees[-1] if trees else None)
+                rollout_seed = derive_seed(self.seed, _STREAM_ROLLOUT, t) % _TRAIN_SPAN
+                episodes = engine.run(
+                    actor,
+                    factory,
+                    scenario,
+                    [rollout_seed + k for k in range(self.n_trajectories)],
+                    l_t[scenario],
+                    env_seed=rollout_seed,
+                )
+                rollouts = Rollouts.from_episodes(
+                    episodes, expert, weighting=weighting, scenario=scenario
+                )
+                t1 = time.perf_counter()
+                # 2. aggregate: D <- D ∪ D_i
+                chunk = Chunk.from_rollouts(
+                    rollouts,
+                    meta={
+                        "iteration": t,
+                        "scenario": scenario,
+                        "rollout_seed": rollout_seed,
+                        "actor": actor.name,
+                    },
+                )
+                dataset.append(chunk)
+                # 3. draw D' (n_s samples) and 4. fit CART on it
+                X, y, w = self._draw(dataset, weighting, derive_seed(self.seed, _STREAM_SAMPLE, t))
+                clf = self._cart(derive_seed(self.seed, _STREAM_CART, t)).fit(X, y, sample_weight=w)
+                tree = _to_tree(
+                    clf,
+                    env.feature_names,
+                    env.action_names,
+                    env.layout,
+                    {
+                        "distiller": {
+                            "iteration": t,
+                            "scenario": scenario,
+                            "scenario_iteration": i,
+                            "seed": int(self.seed),
+                        },
+                        "env": describe_factory(factory),
+                    },
+                )
+                t2 = time.perf_counter()
+                # 5. evaluate the candidate on held-out seeds
+                trials = self._trials(engine, tree, range(n_first), **ctx)
+                t3 = time.perf_counter()
+                ev = summarize(trials)
+                record = {
+                    "iteration": t,
+                    "scenario": scenario,
+                    "scenario_iteration": i,
+                    "rollout_policy": actor.name,
+                    "rollout_seed": rollout_seed,
+                    "new_samples": len(chunk),
+                    "samples": len(dataset),
+                    "train_samples": int(X.shape[0]),
+                    "nodes": int(clf.tree_.node_count),
+                    "leaves": int(clf.get_n_leaves()),
+                    "depth": int(clf.get_depth()),
+                    "rollout_mean_return": rollouts.summary()["mean_return"],
+                    "reward_per_timestep": ev["reward_per_timestep"],
+                    "mean_reward": ev["mean_reward"],
+                    "success_rate": ev["success_rate"],
+                    "collision_rate": ev["collision_rate"],
+                    "timeout_rate": ev["timeout_rate"],
+                    "eval_episodes": len(trials),
+                    "eval_trials": trials,
+                    "rollout_time": t1 - t0,
+                    "fit_time": t2 - t1,
+                    "eval_time": t3 - t2,
+                    "wall_time": time.perf_counter() - t0,
+                }
+                if run is not None:
+                    run.commit(t, chunk, tree, record)
+                trees.append(tree)
+                history.append(record)
+                trial_cache[t] = trials
+                progress.advance(task)
+                if self.verbose:
+                    progress.console.print(
+                        f"[{t + 1}/{len(plan)}] {scenario} #{i}: {len(dataset)} samples, "
+                        f"{record['nodes']} nodes, depth {record['depth']}, "
+                        f"reward/ts {record['reward_per_timestep']:.3f}, "
+                        f"mean reward {record['mean_reward']:.2f}"
+                    )
+            # 6. select the best candidate
+            best, selection = self._select(engine, trees, trial_cache, n_first, ctx)
+
+        from msviper_gym.policy import TreePolicy
+
+        self.candidates_ = trees
+        self.best_index_ = int(best)
+        self.decision_tree_ = trees[best]
+        self.tree_ = TreePolicy.from_tree(trees[best], env.spaces)
+        self.history_ = history
+        self.selection_ = selection
+        self.dataset_ = dataset.summary()
+        self.scenarios_ = scenarios
+        self.eval_scenarios_ = eval_scenarios
+        self.weighting_ = weighting
+        self.trajectory_length_ = [l_t[e] for e in scenarios]
+        self.fit_time_ = time.perf_counter() - start_wall
+        if run is not None:
+            run.finish(
+                trees[best],
+                {
+                    "best_index": self.best_index_,
+                    "selection": selection,
+                    "best": {k: v for k, v in history[best].items() if k != "eval_trials"},
+                    "dataset": self.dataset_,
+                },
+            )
+        return self
+
+    # ------------------------------------------------------------------ the steps
+    def _resolve_scenarios(self, factory: Any) -> list[str | None]:
+        if self.scenarios is not None:
+            scenarios = list(self.scenarios)
+        else:
+            names_of = getattr(factory, "scenario_names", None)
+            names = names_of() if names_of is not None else None
+            scenarios = list(names) if names else [None]
+        return scenarios[-1:] if self.scenario_subset == "final" else scenarios
+
+    def _first_round_trials(self, n_candidates: int) -> int:
+        if self.selection == "best":
+            return int(self.n_eval_episodes)
+        if self.halving_min_episodes is not None:
+            return min(int(self.halving_min_episodes), int(self.n_eval_episodes))
+        rounds = max(0, math.ceil(math.log2(max(1, n_candidates))))
+        return max(1, int(self.n_eval_episodes) // (2**rounds))
+
+    def _pinned_config(
+        self,
+        scenarios: list[Any],
+        eval_scenarios: list[Any],
+        weighting: str,
+        l_t: list[int],
+        eval_steps: list[int],
+        factory: Any,
+        expert: Expert,
+    ) -> dict[str, Any]:
+        params = {k: v for k, v in self.get_params().items() if k not in _NOT_PINNED}
+        for k, v in params.items():
+            if isinstance(v, tuple):
+                params[k] = list(v)
+        params.update(
+            resolved_scenarios=scenarios,
+            resolved_eval_scenarios=eval_scenarios,
+            resolved_weighting=weighting,
+            resolved_trajectory_length=l_t,
+            resolved_eval_max_steps=eval_steps,
+            env=describe_factory(factory),
+            expert=expert.fingerprint(),
+        )
+        return params
+
+    def _actor(self, t: int, expert: Expert, student: Any) -> Any:
+        if self.rollout_policy == "expert" or student is None:
+            return ExpertActor(expert)
+        if self.rollout_policy == "student":
+            return StudentActor(student)
+        beta = self._beta_at(t)
+        return BetaMixture(expert, student, beta) if beta < 1.0 else ExpertActor(expert)
+
+    def _draw(
+        self, dataset: AggregatedDataset, weighting: str, seed: int
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float64] | None]:
+        """``D'``: the rows of D a tree is trained on, and their sample weights."""
+        n = len(dataset)
+        caps = [c for c in (self.sample_size, self.max_samples) if c is not None]
+        n_draw = min(caps) if caps else n
+        rng = np.random.default_rng(seed)
+        gap = dataset.gaps() if weighting != "none" else None
+        weights = weights_from_gap(gap, n, float(self.weight_epsilon)) if gap is not None else None
+        if weights is not None and self.weight_application == "resample":
+            rows = np.sort(rng.choice(n, size=n_draw, replace=True, p=weights / weights.sum()))
+            X, y, _ = dataset.take(rows)
+            return X, y, None
+        rows = None if n_draw >= n else np.sort(rng.choice(n, size=n_draw, replace=False))
+        X, y, _ = dataset.take(rows)
+        w = None if weights is None else (weights if rows is None else weights[rows])
+        return X, y, w
+
+    def _cart(self, seed: int) -> Any:
+        from sklearn.tree import DecisionTreeClassifier
+
+        return DecisionTreeClassifier(
+            criterion=self.criterion,
+            max_depth=self.max_depth,
+            min_samples_leaf=self.min_samples_leaf,
+            max_leaf_nodes=self.max_leaf_nodes,
+            ccp_alpha=self.ccp_alpha,
+            random_state=seed,
+        )
+
+    def _trials(
+        self,
+        engine: RolloutEngine,
+        tree: Any,
+        trials: range,
+        *,
+        factory: Any,
+        eval_scenarios: list[Any],
+        eval_base: int,
+        eval_steps: dict[Any, int],
+        angular: Any,
+    ) -> list[dict[str, Any]]:
+        """Run evaluation trials ``trials`` of a tree; trial ``k`` runs in scenario
+        ``eval_scenarios[k % S]`` with seed ``eval_base + k // S`` (S = number of scenarios)."""
+        S = len(eval_scenarios)
+        out: dict[int, dict[str, Any]] = {}
+        actor = StudentActor(tree)
+        for s, scenario in enumerate(eval_scenarios):
+            ks = [k for k in trials if k % S == s]
+            if not ks:
+                continue
+            seeds = [eval_base + k // S for k in ks]
+            episodes = engine.run(
+                actor,
+                factory,
+                scenario,
+                seeds,
+                eval_steps[scenario],
+                env_seed=eval_base,
+                record_obs=False,
+            )
+            for k, ep in zip(ks, episodes, strict=True):
+                metrics = episode_metrics(ep, angular)
+                metrics["trial"] = k
+                metrics["scenario"] = scenario
+                out[k] = metrics
+        return [out[k] for k in sorted(out)]
+
+    def _select(
+        self,
+        engine: RolloutEngine,
+        trees: list[Any],
+        cache: dict[int, list[dict[str, Any]]],
+        n_first: int,
+        ctx: dict[str, Any],
+    ) -> tuple[int, dict[str, Any]]:
+        """Pick the candidate with the best mean episode reward (see ``selection``)."""
+
+        def mean(t: int) -> float:
+            return float(np.mean([tr["reward"] for tr in cache[t]]))
+
+        alive = list(range(len(trees)))
+        rounds = [
+            {"trials": n_first, "candidates": list(alive), "mean_reward": [mean(t) for t in alive]}
+        ]
+        n = n_first
+        if self.selection == "halving":
+            while len(alive) > 1 and n < self.n_eval_episodes:
+                order = sorted(alive, key=lambda t: (-mean(t), t))
+                alive = sorted(order[: math.ceil(len(alive) / 2)])
+                n_next = min(2 * n, int(self.n_eval_episodes))
+                for t in alive:
+                    cache[t] = cache[t][:n] + self._trials(
+                        engine, trees[t], range(n, n_next), **ctx
+                    )
+                n = n_next
+                rounds.append(
+                    {
+                        "trials": n,
+                        "candidates": list(alive),
+                        "mean_reward": [mean(t) for t in alive],
+                    }
+                )
+        best = max(alive, key=lambda t: (mean(t), -t))
+        return best, {
+            "method": self.selection,
+            "rounds": rounds,
+            "best_index": best,
+            "best_mean_reward": mean(best),
+        }
+
+
+@dataclass
+class _EnvInfo:
+    """What the distiller learns from probe envs before it starts."""
+
+    spaces: tuple[Any, Any]
+    horizons: dict[Any, int | None]
+    angular: NDArray[np.float64] | None
+    action_names: list[str] | None
+    feature_names: list[str] | None
+    layout: list[dict[str, Any]] | None
+
+
+def _probe_envs(factory: Any, scenarios: list[Any], expert: Expert, seed: int) -> _EnvInfo:
+    """Make one env per distinct scenario: this checks every scenario name and the expert's
+    spaces before any work, and reads each scenario's horizon; the first scenario's env gives
+    the spaces, the feature layout and the action table."""
+    horizons: dict[Any, int | None] = {}
+    first: dict[str, Any] = {}
+    for scenario in dict.fromkeys(scenarios):
+        probe = factory(scenario, seed)
+        try:
+            expert.check_spaces(probe.observation_space, probe.action_space)
+            horizons[scenario] = env_horizon(probe)
+            if not first:
+                first = dict(
+                    spaces=(probe.observation_space, probe.action_space),
+                    layout=_layout_of(probe),
+                    table=env_attr(probe, "action_table"),
+                )
+        finally:
+            probe.close()
+    layout, table = first["layout"], first["table"]
+    return _EnvInfo(
+        spaces=first["spaces"],
+        horizons=horizons,
+        angular=angular_fractions(table),
+        action_names=list(table.names) if table is not None and hasattr(table, "names") else None,
+        feature_names=list(layout.names)
+        if layout is not None and hasattr(layout, "names")
+        else None,
+        layout=layout.to_list() if layout is not None and hasattr(layout, "to_list") else None,
+    )
+
+
+def _layout_of(env: Any) -> Any:
+    """The env's feature layout, or ``None`` (also when msviper_gym.layout is unavailable)."""
+    try:
+        from msviper_gym.layout import get_feature_layout
+    except ImportError:
+        return None
+    return get_feature_layout(env)
+
+
+def _to_tree(
+    clf: Any,
+    feature_names: list[str] | None,
+    action_names: list[str] | None,
+    layout: Any,
+    metadata: dict[str, Any],
+) -> Any:
+    from msviper_gym.tree import DecisionTree
+
+    if action_names is not None and int(clf.classes_.max()) >= len(action_names):
+        action_names = None
+    return DecisionTree.from_sklearn(
+        clf,
+        feature_names=feature_names,
+        action_names=action_names,
+        layout=layout,
+        metadata=metadata,
+    )

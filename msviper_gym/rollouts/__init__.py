@@ -1,0 +1,59 @@
+"""Rollouts: run episodes with the expert, the student or a mixture, and label them (DAgger).
+
+>>> from msviper_gym.rollouts import collect
+>>> data = collect(expert, "CartPole-v1", n_trajectories=10, max_steps=500)  # doctest: +SKIP
+>>> data.obs.shape, data.labels.shape, data.summary()["mean_return"]           # doctest: +SKIP
+
+See :mod:`msviper_gym.rollouts.engine` for the backends and the determinism guarantee.
+"""
+
+from msviper_gym.rollouts.actors import Actor, BetaMixture, ExpertActor, StudentActor, as_actor
+from msviper_gym.rollouts.engine import (
+    BACKENDS,
+    BackendError,
+    RolloutEngine,
+    RolloutError,
+    Rollouts,
+    check_backend,
+    collect,
+    label,
+)
+from msviper_gym.rollouts.envs import (
+    VECTORIZATIONS,
+    EnvFactoryError,
+    GymEnvFactory,
+    UnknownScenarioError,
+    as_env_factory,
+    describe_factory,
+    env_attr,
+    env_horizon,
+)
+from msviper_gym.rollouts.runner import Episode, actor_rng, run_sequential, run_vectorized
+
+__all__ = [
+    "BACKENDS",
+    "VECTORIZATIONS",
+    "Actor",
+    "BackendError",
+    "BetaMixture",
+    "EnvFactoryError",
+    "Episode",
+    "ExpertActor",
+    "GymEnvFactory",
+    "RolloutEngine",
+    "RolloutError",
+    "Rollouts",
+    "StudentActor",
+    "UnknownScenarioError",
+    "actor_rng",
+    "as_actor",
+    "as_env_factory",
+    "check_backend",
+    "collect",
+    "describe_factory",
+    "env_attr",
+    "env_horizon",
+    "label",
+    "run_sequential",
+    "run_vectorized",
+]

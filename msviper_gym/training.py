@@ -1,0 +1,373 @@
+"""Curriculum training of PPO experts (the paper's §IV-A).
+
+The expert is trained in a succession of increasingly difficult scenario stages; the policy
+learnt in one stage is the starting policy of the next. The stages and their order come from the
+env family's scenario file (``[curriculum] order`` in ``envs/<family>.toml``); each stage gets its
+own budget of environment steps.
+
+Everything is stable-baselines3: ``make_vec_env`` for the vectorised training envs (one process;
+on a 2-core machine the PPO update, not the simulator, is the bottleneck), ``CheckpointCallback``
+for checkpoints, ``EvalCallback`` for periodic evaluation. What we add is the stage loop, a rich
+progress bar and a manifest that says how the expert was made::
+
+    result = train_expert("MSViper/Indoor-v0", "experts/indoor", seed=0)
+    result.model_path   # experts/indoor/expert.zip
+    result.manifest     # command, seed, commit, wall time, per-stage metrics
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from msviper_gym.errors import MsviperError, did_you_mean
+
+__all__ = [
+    "DEFAULT_PPO_KWARGS",
+    "CurriculumStage",
+    "TrainResult",
+    "TrainingError",
+    "curriculum_stages",
+    "default_budgets",
+    "train_expert",
+]
+
+#: PPO settings used when the caller gives none: small networks (the expert is shipped in the
+#: repository), a large-ish rollout batch over several envs, a little entropy for exploration.
+DEFAULT_PPO_KWARGS: dict[str, Any] = {
+    "n_steps": 512,
+    "batch_size": 256,
+    "n_epochs": 5,
+    "learning_rate": 3e-4,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "clip_range": 0.2,
+    "ent_coef": 0.01,
+    "policy_kwargs": {"net_arch": [64, 64]},
+}
+
+
+class TrainingError(MsviperError, ValueError):
+    """Bad training settings: an unknown stage, a non-positive budget, an unusable output dir."""
+
+
+@dataclass(frozen=True)
+class CurriculumStage:
+    """One stage of the curriculum: train ``timesteps`` env steps in ``scenario``."""
+
+    scenario: str
+    timesteps: int
+
+    def __post_init__(self) -> None:
+        if self.timesteps <= 0:
+            raise TrainingError(
+                f"stage {self.scenario!r}: timesteps must be positive, got {self.timesteps}"
+            )
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_expert` produced."""
+
+    model_path: Path
+    manifest_path: Path
+    manifest: dict[str, Any] = field(default_factory=dict)
+
+
+def _scenario_set(env_id: str) -> Any:
+    """The scenario set (``env.unwrapped.scenarios``) of a registered env."""
+    env = gym.make(env_id)
+    try:
+        scenarios = getattr(env.unwrapped, "scenarios", None)
+    finally:
+        env.close()
+    if scenarios is None:
+        raise TrainingError(
+            f"{env_id} has no scenario set (env.unwrapped.scenarios); curriculum training "
+            "needs an env whose scenarios come from a scenario file"
+        )
+    return scenarios
+
+
+def default_budgets(env_id: str) -> list[int]:
+    """The per-stage budgets of the env's scenario file (``[curriculum] timesteps``)."""
+    budgets = list(getattr(_scenario_set(env_id), "timesteps", ()))
+    if not budgets:
+        raise TrainingError(
+            f"the scenario file of {env_id} gives no [curriculum] timesteps; pass budgets explicitly"
+        )
+    return budgets
+
+
+def curriculum_stages(
+    env_id: str,
+    timesteps: int | Sequence[int] | Mapping[str, int],
+    *,
+    order: Sequence[str] | None = None,
+) -> list[CurriculumStage]:
+    """Build the stage list of an env's curriculum.
+
+    Parameters
+    ----------
+    env_id:
+        A registered env whose unwrapped env exposes its ``scenarios`` (a scenario set with
+        ``curriculum`` and ``names``).
+    timesteps:
+        One budget for every stage, one per stage (in order), or a mapping scenario → budget.
+    order:
+        Stage order; defaults to the scenario file's curriculum.
+    """
+    scenarios = _scenario_set(env_id)
+    default_order, known = list(scenarios.curriculum), list(scenarios.names)
+    order = list(order) if order is not None else default_order
+    for name in order:
+        if name not in known:
+            raise TrainingError(
+                f"unknown scenario {name!r} for {env_id}; known: {known}." + did_you_mean(name, known)
+            )
+    if isinstance(timesteps, int):
+        budgets = [timesteps] * len(order)
+    elif isinstance(timesteps, Mapping):
+        missing = [name for name in order if name not in timesteps]
+        if missing:
+            raise TrainingError(f"no budget given for stage(s) {missing}")
+        budgets = [int(timesteps[name]) for name in order]
+    else:
+        budgets = [int(t) for t in timesteps]
+        if len(budgets) != len(order):
+            raise TrainingError(
+                f"got {len(budgets)} budgets for {len(order)} stages {order}; give one per stage"
+            )
+    return [CurriculumStage(name, budget) for name, budget in zip(order, budgets, strict=True)]
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".write-test"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        raise TrainingError(f"cannot write to output directory {out_dir}: {exc.strerror}") from exc
+
+
+def _progress_callback(total: int, label: str):
+    """A stable-baselines3 callback that drives a rich progress bar with an ETA."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class RichProgress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self._start = self.model.num_timesteps
+            self._bar = Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                transient=False,
+            )
+            self._bar.start()
+            self._task = self._bar.add_task(label, total=total)
+
+        def _on_step(self) -> bool:
+            self._bar.update(self._task, completed=self.model.num_timesteps - self._start)
+            return True
+
+        def _on_training_end(self) -> None:
+            self._bar.update(self._task, completed=total)
+            self._bar.stop()
+
+    return RichProgress()
+
+
+def train_expert(
+    env_id: str,
+    out_dir: str | os.PathLike[str],
+    *,
+    stages: Sequence[CurriculumStage] | None = None,
+    timesteps: int | Sequence[int] | Mapping[str, int] = 200_000,
+    n_envs: int = 8,
+    seed: int = 0,
+    ppo_kwargs: Mapping[str, Any] | None = None,
+    eval_episodes: int = 50,
+    eval_freq: int = 50_000,
+    checkpoint_freq: int = 100_000,
+    env_kwargs: Mapping[str, Any] | None = None,
+    progress: bool = True,
+    torch_threads: int | None = None,
+) -> TrainResult:
+    """Train a PPO expert over a curriculum and save it with its manifest.
+
+    Parameters
+    ----------
+    env_id:
+        A registered env with scenario stages (e.g. ``"MSViper/Indoor-v0"``).
+    out_dir:
+        Output directory: ``expert.zip``, ``manifest.json``, ``checkpoints/``, ``eval/``.
+    stages:
+        The curriculum; default :func:`curriculum_stages` of ``env_id`` with ``timesteps``.
+    timesteps:
+        Per-stage budget(s) used when ``stages`` is not given.
+    n_envs:
+        Parallel envs per stage (stepped in one process by SB3's ``DummyVecEnv``).
+    seed:
+        Seeds PPO, the training envs (``seed + i``) and the evaluation envs.
+    ppo_kwargs:
+        Overrides of :data:`DEFAULT_PPO_KWARGS`.
+    eval_episodes, eval_freq:
+        ``EvalCallback`` settings (``eval_freq`` in env steps, over all envs) and the number of
+        episodes of the end-of-stage evaluation.
+    checkpoint_freq:
+        Save a checkpoint every this many env steps.
+    env_kwargs:
+        Extra keyword arguments for ``gym.make`` (besides ``scenario``).
+    progress:
+        Show a rich progress bar per stage.
+    torch_threads:
+        ``torch.set_num_threads`` during training (default: leave torch's setting).
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from msviper_gym.evaluation import evaluate
+
+    out = Path(out_dir)
+    _check_out_dir(out)
+    if stages is None:
+        stages = curriculum_stages(env_id, timesteps)
+    if not stages:
+        raise TrainingError("the curriculum has no stages")
+    if n_envs < 1:
+        raise TrainingError(f"n_envs must be >= 1, got {n_envs}")
+    settings = {**DEFAULT_PPO_KWARGS, **(ppo_kwargs or {})}
+    env_kwargs = dict(env_kwargs or {})
+    if torch_threads is not None:
+        torch.set_num_threads(torch_threads)
+
+    manifest: dict[str, Any] = {
+        "command": sys.argv,
+        "env_id": env_id,
+        "seed": seed,
+        "commit": _git_commit(),
+        "n_envs": n_envs,
+        "ppo": settings,
+        "env_kwargs": env_kwargs,
+        "stages": [],
+        "versions": _versions(),
+    }
+    model: PPO | None = None
+    started = time.perf_counter()
+    for index, stage in enumerate(stages):
+        stage_kwargs = {**env_kwargs, "scenario": stage.scenario}
+        venv = make_vec_env(env_id, n_envs=n_envs, seed=seed + 1000 * index, env_kwargs=stage_kwargs)
+        eval_env = make_vec_env(env_id, n_envs=1, seed=seed + 10_000 + index, env_kwargs=stage_kwargs)
+        if model is None:
+            model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **settings)
+        else:
+            model.set_env(venv)
+        stage_dir = out / "stages" / f"{index:02d}-{stage.scenario}"
+        callbacks = [
+            CheckpointCallback(
+                save_freq=max(checkpoint_freq // n_envs, 1),
+                save_path=str(out / "checkpoints"),
+                name_prefix=f"{index:02d}-{stage.scenario}",
+            ),
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=min(eval_episodes, 20),
+                eval_freq=max(eval_freq // n_envs, 1),
+                log_path=str(stage_dir),
+                best_model_save_path=None,
+                deterministic=True,
+                verbose=0,
+            ),
+        ]
+        if progress:
+            callbacks.append(
+                _progress_callback(stage.timesteps, f"stage {index + 1}/{len(stages)} {stage.scenario}")
+            )
+        stage_start = time.perf_counter()
+        model.learn(
+            total_timesteps=stage.timesteps,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=False,
+        )
+        train_time = time.perf_counter() - stage_start
+        report = evaluate(
+            model,
+            lambda scenario, _seed: gym.make(env_id, scenario=scenario, **env_kwargs),
+            stage.scenario,
+            n_episodes=eval_episodes,
+            seed=seed + 20_000 + index,
+        )
+        manifest["stages"].append(
+            {
+                **asdict(stage),
+                "train_seconds": round(train_time, 2),
+                "total_timesteps": int(model.num_timesteps),
+                "evaluation": report.summary,
+            }
+        )
+        venv.close()
+        eval_env.close()
+    assert model is not None
+    model_path = out / "expert.zip"
+    model.save(model_path)
+    manifest["wall_seconds"] = round(time.perf_counter() - started, 2)
+    manifest["model"] = model_path.name
+    manifest_path = out / "manifest.json"
+    manifest_path.write_text(json.dumps(manifest, indent=2, default=str) + "\n", encoding="utf-8")
+    return TrainResult(model_path=model_path, manifest_path=manifest_path, manifest=manifest)
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import numpy
+    import stable_baselines3
+    import torch
+
+    from msviper_gym import __version__
+
+    return {
+        "msviper_gym": __version__,
+        "python": platform.python_version(),
+        "gymnasium": gymnasium.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+    }
