@@ -10,6 +10,13 @@ from msviper_gym.tree.errors import (
     TreeInputError,
     TreeStructureError,
 )
+from msviper_gym.tree.export import (
+    TreeExportError,
+    export_c,
+    export_graphviz,
+    export_python,
+    export_text,
+)
 from msviper_gym.tree.io import load_tree, save_tree
 
 __all__ = [
@@ -22,10 +29,15 @@ __all__ = [
     "TreeDiff",
     "TreeEditError",
     "TreeError",
+    "TreeExportError",
     "TreeFormatError",
     "TreeInputError",
     "TreeStructureError",
     "diff_trees",
+    "export_c",
+    "export_graphviz",
+    "export_python",
+    "export_text",
     "load_tree",
     "save_tree",
 ]

@@ -49,7 +49,7 @@ from typing import Literal
 import numpy as np
 
 from msviper_gym._version import __version__
-from msviper_gym.tree.core import LEAF, DecisionTree
+from msviper_gym.tree.core import LEAF, DecisionTree, f32_cut
 from msviper_gym.tree.errors import TreeError, TreeStructureError
 
 __all__ = [
@@ -82,10 +82,6 @@ _C_KEYWORDS = frozenset((
     "thread_local", "true", "typeof", "typeof_unqual",
 ))  # fmt: skip
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_FLT_MAX = float(np.finfo(np.float32).max)
-# Smallest float64 that rounds to float32 +inf: halfway between FLT_MAX and 2**128 (a tie, which
-# rounds to the "even" 2**128, i.e. overflows). Exact in float64.
-_F32_OVERFLOW = _FLT_MAX + 2.0**103
 
 
 class TreeExportError(TreeError, ValueError):
@@ -390,27 +386,14 @@ def float32_cut(threshold: float) -> float:
     For every float64 ``x``: ``float32(x) <= threshold`` exactly when ``x <= c`` (NaN is on
     neither side's "true" branch). This is what lets plain float64 Python code reproduce the
     tree's float32 comparison. ``+inf`` gives ``+inf``; every other threshold gives a finite cut.
+    The arithmetic is :func:`msviper_gym.tree.core.f32_cut`, which ``predict_one`` uses too.
     """
     t = float(threshold)
     if t != t:
         raise TreeExportError("float32_cut needs a threshold that is not NaN")
     if t == np.inf:
         return np.inf
-    with np.errstate(over="ignore"):
-        f = np.float32(t)  # nearest float32 (may overflow to +-inf)
-        if float(f) > t:
-            f = np.nextafter(f, np.float32(-np.inf))
-        # f: the largest float32 <= t (maybe -inf); g: the float32 just above it.
-        g = np.nextafter(f, np.float32(np.inf))
-        if np.isinf(g):
-            mid = _F32_OVERFLOW
-        elif np.isinf(f):
-            mid = -_F32_OVERFLOW
-        else:
-            mid = (float(f) + float(g)) / 2.0  # exact: 25 significant bits
-        # Ties round to even: the midpoint itself belongs to f's side or to g's.
-        cut = mid if float(np.float32(mid)) <= t else float(np.nextafter(mid, -np.inf))
-    return float(cut)
+    return f32_cut(t)
 
 
 # ---------------------------------------------------------------------------- code: names
