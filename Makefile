@@ -8,11 +8,14 @@ STAMP  := $(VENV)/.msviper-installed
 
 .PHONY: demo test lint bench clean-venv
 
-$(STAMP): pyproject.toml
+PLUGIN_SOURCES := $(wildcard plugins/*/pyproject.toml plugins/*/*/*.py)
+
+$(STAMP): pyproject.toml $(PLUGIN_SOURCES)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
 	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall ./plugins/msviper-gym-speedguard
 	touch $(STAMP)
 
 demo: $(STAMP)

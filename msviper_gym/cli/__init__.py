@@ -22,6 +22,7 @@ _COMMANDS: dict[str, str] = {
     "tree": "msviper_gym.cli.tree",
     "distill": "msviper_gym.cli.distill",
     "train": "msviper_gym.cli.train",
+    "fix": "msviper_gym.cli.fix",
 }
 
 
