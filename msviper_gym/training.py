@@ -280,7 +280,7 @@ def train_expert(
         torch.set_num_threads(torch_threads)
 
     manifest: dict[str, Any] = {
-        "command": sys.argv,
+        "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
         "env_id": env_id,
         "seed": seed,
         "commit": _git_commit(),
