@@ -43,6 +43,7 @@ __all__ = [
     "SpaceMismatchError",
     "as_expert",
     "load_expert",
+    "load_policy",
 ]
 
 #: SB3 algorithms :func:`load_expert` knows, in the order it tries them.
@@ -534,3 +535,18 @@ def load_expert(
     raise ExpertError(
         f"cannot load {str(path)!r} as any of {list(candidates)}: " + "; ".join(errors)
     )
+
+
+def load_policy(path: str | Path, *, vec_normalize: Any = None) -> Any:
+    """Load a policy file: a tree ``.json`` (a :class:`~msviper_gym.tree.DecisionTree`, which
+    acts as a student) or an SB3 ``.zip`` (an :class:`Expert`)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ExpertError(f"no such policy file: {str(p)!r}; expected a tree .json or an SB3 .zip")
+    if zipfile.is_zipfile(p):
+        return load_expert(p, vec_normalize=vec_normalize)
+    if vec_normalize is not None:
+        raise ExpertError("vec_normalize applies to SB3 .zip policies, not to trees")
+    from msviper_gym.tree import DecisionTree
+
+    return DecisionTree.load(p)

@@ -19,10 +19,13 @@ __all__ = ["build_parser", "main"]
 
 # Command group -> module that registers it.
 _COMMANDS: dict[str, str] = {
+    "envs": "msviper_gym.cli.envs",
     "tree": "msviper_gym.cli.tree",
     "distill": "msviper_gym.cli.distill",
     "train": "msviper_gym.cli.train",
     "fix": "msviper_gym.cli.fix",
+    "demo": "msviper_gym.cli.demo",
+    "experiment": "msviper_gym.cli.demo",
 }
 
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -122,22 +121,6 @@ def _run_distill(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- evaluate
-def _load_policy(path: str, vec_normalize: str | None) -> Any:
-    """A tree JSON file (acts as the student) or an SB3 ``.zip`` (acts as an expert)."""
-    p = Path(path)
-    if not p.is_file():
-        raise CliDistillError(f"no such policy file: {path}; expected a tree .json or an SB3 .zip")
-    if zipfile.is_zipfile(p):
-        from msviper_gym.experts import load_expert
-
-        return load_expert(p, vec_normalize=vec_normalize)
-    if vec_normalize is not None:
-        raise CliDistillError("--vecnormalize applies to SB3 .zip policies, not to trees")
-    from msviper_gym.tree import DecisionTree
-
-    return DecisionTree.load(p)
-
-
 def _run_evaluate(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -149,7 +132,9 @@ def _run_evaluate(args: argparse.Namespace) -> int:
         raise CliDistillError(f"--episodes must be >= 1, got {args.episodes}")
     if args.json is not None:
         _check_output_file(args.json)
-    policy = _load_policy(args.policy, args.vecnormalize)
+    from msviper_gym.experts import load_policy
+
+    policy = load_policy(args.policy, vec_normalize=args.vecnormalize)
     result = evaluate(
         policy,
         GymEnvFactory(args.env),
