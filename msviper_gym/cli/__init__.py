@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show the full traceback when a command fails"
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in _COMMANDS.values():
+    for module in dict.fromkeys(_COMMANDS.values()):  # a module may register several commands
         importlib.import_module(module).register(subparsers)
     return parser
 
