@@ -8,10 +8,9 @@ Two measurements:
   (``tracemalloc``) and peak RSS (``resource``), target <= 2 GB; plus the time to draw
   ``n_s = 30,000`` training rows and to write/read the chunks as run-directory files;
 * **timing**: a paper-scale MSVIPER run (3 scenarios x N=10 iterations, M=10 trajectories,
-  n_s=30,000, n_cv=20 trials per candidate), split into rollouts, CART fitting and evaluation.
-  It runs on ``MSViper/Indoor-v0`` when that env is registered and gives a flat Box observation
-  (with ``--expert ZIP``, else a hand-written obstacle-avoiding expert); otherwise
-  it says so and runs on CartPole-v1 with a hand-written expert and three time-limit scenarios.
+  n_s=30,000, n_cv=20 trials per candidate), split into rollouts, CART fitting and evaluation,
+  on ``MSViper/Indoor-v0``'s first three curriculum stages with the shipped PPO expert
+  (``experts/indoor``; ``--expert ZIP`` for another).
 
 Run ``python -m benchmarks distill [--quick] [--expert ZIP] [--backend process --workers 2]``.
 """
@@ -112,52 +111,6 @@ def measure_memory(
 
 
 # ---------------------------------------------------------------------------- timing
-def _balance(obs: np.ndarray) -> np.ndarray:
-    """Hand-written CartPole expert."""
-    return (obs[:, 2] + 0.5 * obs[:, 3] > 0).astype(int)
-
-
-def _steer(obs: np.ndarray) -> np.ndarray:
-    """Hand-written Indoor expert on the 213 features (expanded action table): turn left on the
-    spot when a near cell ahead is occupied, else head for the goal."""
-    near = obs[:, :70].reshape(-1, 7, 10)[:, :4, 3:7].sum(axis=(1, 2))
-    angle = obs[:, 211]
-    return np.where(near > 0, 5, np.where(angle > 0.3, 4, np.where(angle < -0.3, 0, 2)))
-
-
-def _indoor_setup(expert_path: str | None) -> tuple[Any, Any, list[str]] | str:
-    """(expert, factory, scenarios) for the Indoor env, or the reason it cannot be used."""
-    import gymnasium as gym
-
-    import msviper_gym  # noqa: F401  (registers the envs)
-    from msviper_gym.rollouts import GymEnvFactory
-
-    if INDOOR_ID not in gym.registry:
-        return f"{INDOOR_ID} is not registered yet"
-    factory = GymEnvFactory(INDOOR_ID)
-    names = factory.scenario_names() or []
-    if len(names) < 3:
-        return f"{INDOOR_ID} declares {len(names)} scenarios, the run needs 3"
-    try:
-        env = factory(names[0], 0)
-    except Exception as exc:  # report any construction failure and fall back
-        return f"{INDOOR_ID} cannot be made: {exc}"
-    space = env.observation_space
-    env.close()
-    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
-        return (
-            f"{INDOOR_ID} gives a {type(space).__name__} observation, distillation needs a flat Box"
-        )
-    if expert_path is not None:
-        from msviper_gym.experts import load_expert
-
-        expert = load_expert(expert_path)
-    else:
-        expert = _steer
-        print("  (no --expert: a hand-written steer-to-goal, turn-from-obstacles expert acts)")
-    return expert, factory, names[:3]
-
-
 def time_msviper(
     *,
     n_iter: int = 10,
@@ -169,26 +122,16 @@ def time_msviper(
     n_workers: int | None = None,
 ) -> dict[str, Any]:
     """Run MSVIPER at the given scale; return the time split and the result."""
+    import msviper_gym  # noqa: F401  (registers the envs)
     from msviper_gym.distill import make_distiller
+    from msviper_gym.experts import load_expert
+    from msviper_gym.resources import expert_path as shipped_expert
     from msviper_gym.rollouts import GymEnvFactory
 
-    setup = _indoor_setup(expert_path)
-    if isinstance(setup, str):
-        print(f"  Indoor run skipped: {setup}; running on CartPole-v1 instead")
-        env_name = "CartPole-v1"
-        expert = _balance
-        factory = GymEnvFactory(
-            "CartPole-v1",
-            scenarios={
-                "limit200": {"max_episode_steps": 200},
-                "limit350": {"max_episode_steps": 350},
-                "limit500": {"max_episode_steps": 500},
-            },
-        )
-        scenarios = ["limit200", "limit350", "limit500"]
-    else:
-        expert, factory, scenarios = setup
-        env_name = INDOOR_ID
+    factory = GymEnvFactory(INDOOR_ID)
+    scenarios = list(factory(None, 0).unwrapped.scenarios.curriculum[:3])
+    expert = load_expert(expert_path or shipped_expert("indoor"))
+    env_name = INDOOR_ID
     distiller = make_distiller(
         "msviper",
         scenarios=scenarios,
@@ -227,7 +170,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Run both measurements and print them."""
     parser = argparse.ArgumentParser(prog="bench_distill", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100k samples; N=2, n_cv=4")
-    parser.add_argument("--expert", help="SB3 .zip expert for the Indoor run")
+    parser.add_argument("--expert", help="SB3 .zip expert (default: the shipped Indoor expert)")
     parser.add_argument("--backend", default="inprocess", choices=("inprocess", "process", "ray"))
     parser.add_argument("--workers", type=int)
     parser.add_argument("--skip-memory", action="store_true")
