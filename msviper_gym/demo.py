@@ -1,0 +1,1065 @@
+"""The main job (DESIGN.md §1, item 7): distil an expert with SSVIPER and MSVIPER, test, report.
+
+::
+
+    msviper demo                                  # the shipped Indoor expert, default budget
+    msviper demo --expert ppo.zip --out reports/mine --seed 3
+    msviper demo --quick                          # a tiny budget (seconds), for tests
+
+>>> from msviper_gym.demo import DemoConfig, run_demo
+>>> run = run_demo(DemoConfig(expert="ppo.zip", out="reports/a"))      # doctest: +SKIP
+>>> run.out / "README.md", run.summary("msviper")["reward_per_timestep"]  # doctest: +SKIP
+
+The pipeline
+------------
+:data:`PIPELINE` is the whole job, top to bottom. Each entry is a named step, a function of the
+:class:`DemoRun` (every setting, in ``run.config``, plus everything the steps made so far)::
+
+    load expert          the expert .zip (default: the shipped Indoor expert), its manifest
+    distil SSVIPER       N iterations on the final curriculum stage only
+    distil MSVIPER       N iterations on every curriculum stage in order (Algorithm 1)
+    evaluate             every policy in run.policies on held-out seeds, every test stage
+    render trajectories  every policy in run.policies on the same test seed, final stage
+    write report         README.md, metrics.json, episodes.json, plots/, trajectories/, trees/
+
+The steps after the distillations work on whatever ``run.policies`` holds. A later "detect and
+fix" step therefore goes in as one line between ``distil MSVIPER`` and ``evaluate``: it edits a
+copy of ``run.policies["msviper"].tree`` and adds the result to ``run.policies``; the edited tree
+is then tested, drawn and reported like the others with no other change.
+
+Seeds (all from ``--seed``, all written to the report)
+------------------------------------------------------
+* ``seed`` is the distillation seed of both SSVIPER and MSVIPER. The distiller derives every
+  random number from it: training episodes are reset with seeds below 2**30 (+ M), the candidate
+  trees' selection trials (n_cv) with seeds from 2**31.
+* Test episode ``k`` of every stage is reset with ``test_seed + k``, where
+  ``test_seed = 3 * 2**29 + 1000 * seed``: between the two ranges above, so no test episode is
+  one the trees were trained or selected on. The run checks this against the seeds the
+  distillers actually used and stops if any is shared.
+* The trajectory images show test episode 0 of the final stage (seed ``test_seed``) for every
+  policy: the same world, the same start.
+
+Budget
+------
+:data:`DEFAULT_BUDGET` keeps the whole command within about five minutes on a 2-core machine
+(see its comment for the measurement); :data:`QUICK_BUDGET` runs in seconds and exists for tests.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from msviper_gym.errors import MsviperError
+
+__all__ = [
+    "DEFAULT_BUDGET",
+    "PIPELINE",
+    "QUICK_BUDGET",
+    "TEST_SEED_BASE",
+    "DemoConfig",
+    "DemoError",
+    "DemoRun",
+    "PolicyEntry",
+    "Step",
+    "held_out_seeds",
+    "prepare",
+    "resolve_expert_path",
+    "run_demo",
+    "used_seeds",
+]
+
+#: Budget of ``msviper demo``: Algorithm 1 at the paper's settings (N = 10 iterations per stage,
+#: M = 10 trajectories per iteration, n_s = 30,000 samples per tree, n_cv = 20 selection trials
+#: per candidate) and 50 test episodes per stage and policy. Measured on the 2-core development
+#: machine with other jobs running beside it: ``msviper demo`` with no arguments (the shipped
+#: Indoor expert) took 80 s wall clock and 0.7 GB peak memory; a 3M-step checkpoint of the same
+#: training, 78-87 s. The report's "Run" section gives each step's time.
+DEFAULT_BUDGET: dict[str, Any] = {
+    "n_iter": 10,
+    "n_trajectories": 10,
+    "sample_size": 30_000,
+    "n_eval_episodes": 20,
+    "n_test_episodes": 50,
+}
+
+#: Budget of ``msviper demo --quick``: one iteration per stage, tiny episodes.
+QUICK_BUDGET: dict[str, Any] = {
+    "n_iter": 1,
+    "n_trajectories": 2,
+    "sample_size": 400,
+    "n_eval_episodes": 2,
+    "n_test_episodes": 2,
+    "trajectory_length": 60,
+    "max_steps": 60,
+    "render_size": 240,
+}
+
+#: Test episodes are reset with seeds from here (see the module docstring).
+TEST_SEED_BASE = 3 * 2**29
+_TEST_SEED_STRIDE = 1000
+TEST_STAGES = ("all", "final")
+
+#: Display names of the policies the demo makes.
+LABELS = {"expert": "Expert NN", "ssviper": "SSVIPER", "msviper": "MSVIPER"}
+
+
+class DemoError(MsviperError, ValueError):
+    """Settings the demo cannot run with (no expert file, an unusable output folder ...)."""
+
+
+def held_out_seeds(seed: int, n: int) -> range:
+    """The ``n`` held-out test seeds of ``seed``: ``3 * 2**29 + 1000 * seed + k``, ``k < n``.
+
+    They lie between the distiller's training seeds (below 2**30 + M) and its selection seeds
+    (from 2**31), so a test episode is never one the trees were trained or selected on.
+    """
+    if n > _TEST_SEED_STRIDE:
+        raise DemoError(f"at most {_TEST_SEED_STRIDE} test episodes per stage, got {n}")
+    start = TEST_SEED_BASE + _TEST_SEED_STRIDE * int(seed)
+    if start + n >= 2**31:
+        raise DemoError(f"seed {seed} is too large: its test seeds would reach 2**31")
+    return range(start, start + n)
+
+
+# ---------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class DemoConfig:
+    """Every setting of a demo run (written to the report as is).
+
+    Parameters
+    ----------
+    expert:
+        Path of the expert's SB3 ``.zip``; ``None``: the shipped Indoor expert.
+    out:
+        Report directory (must be new or empty); ``None``: ``reports/demo-<timestamp>``.
+    seed:
+        The one seed everything derives from (see the module docstring).
+    env_id:
+        The env to distil and test in.
+    scenarios:
+        The curriculum E; ``None``: the env's own curriculum order. SSVIPER uses its last stage.
+    n_iter, n_trajectories, sample_size, n_eval_episodes:
+        N, M, n_s and n_cv of Algorithm 1, the same for SSVIPER and MSVIPER.
+    n_test_episodes:
+        Held-out test episodes per stage and policy.
+    test_stages:
+        ``"all"``: test on every stage of E; ``"final"``: on the final stage only.
+    trajectory_length:
+        l_t, the step cap of a training trajectory; ``None``: the env's limit.
+    max_steps:
+        Step cap of selection, test and trajectory episodes; ``None``: the env's limit.
+    render_size:
+        Side in pixels of the rendered frames behind the trajectory images.
+    quick:
+        Whether this is the ``--quick`` budget (recorded in the report).
+    """
+
+    expert: str | None = None
+    out: str | None = None
+    seed: int = 0
+    env_id: str = "MSViper/Indoor-v0"
+    scenarios: tuple[str, ...] | None = None
+    n_iter: int = DEFAULT_BUDGET["n_iter"]
+    n_trajectories: int = DEFAULT_BUDGET["n_trajectories"]
+    sample_size: int = DEFAULT_BUDGET["sample_size"]
+    n_eval_episodes: int = DEFAULT_BUDGET["n_eval_episodes"]
+    n_test_episodes: int = DEFAULT_BUDGET["n_test_episodes"]
+    test_stages: str = "all"
+    trajectory_length: int | None = None
+    max_steps: int | None = None
+    render_size: int = 480
+    quick: bool = False
+
+    @classmethod
+    def quick_budget(cls, **settings: Any) -> DemoConfig:
+        """The ``--quick`` configuration (:data:`QUICK_BUDGET`), updated by ``settings``."""
+        return cls(**{**QUICK_BUDGET, "quick": True, **settings})
+
+    @property
+    def test_seed(self) -> int:
+        """Seed of test episode 0 (episode ``k``: ``test_seed + k``)."""
+        return held_out_seeds(self.seed, 1)[0]
+
+    def validate(self) -> None:
+        """Raise :class:`DemoError` for a setting out of range."""
+        for name in (
+            "n_iter",
+            "n_trajectories",
+            "sample_size",
+            "n_eval_episodes",
+            "n_test_episodes",
+            "render_size",
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise DemoError(f"{name} must be a positive integer, got {value!r}")
+        for name in ("trajectory_length", "max_steps"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, int) or value < 1):
+                raise DemoError(f"{name} must be a positive integer or None, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise DemoError(f"seed must be an integer >= 0, got {self.seed!r}")
+        held_out_seeds(self.seed, self.n_test_episodes)
+        if self.test_stages not in TEST_STAGES:
+            from msviper_gym.errors import did_you_mean
+
+            raise DemoError(
+                f"test_stages={self.test_stages!r} is not valid; expected one of "
+                f"{list(TEST_STAGES)}." + did_you_mean(str(self.test_stages), TEST_STAGES)
+            )
+        if self.scenarios is not None and (isinstance(self.scenarios, str) or not self.scenarios):
+            raise DemoError(f"scenarios must be a non-empty list of names, got {self.scenarios!r}")
+
+
+# ---------------------------------------------------------------------------- run state
+@dataclass
+class PolicyEntry:
+    """A policy of the run: what acts (``policy``), its tree if it is one, and where it came
+    from."""
+
+    name: str
+    label: str
+    policy: Any
+    tree: Any = None
+    source: str = ""
+
+
+@dataclass
+class DemoRun:
+    """The settings and everything the steps have made so far."""
+
+    config: DemoConfig
+    out: Path
+    expert_path: Path
+    command: str = ""
+    verbose: bool = True
+    scenarios: list[str] = field(default_factory=list)
+    expert: Any = None
+    expert_info: dict[str, Any] = field(default_factory=dict)
+    distillers: dict[str, Any] = field(default_factory=dict)
+    policies: dict[str, PolicyEntry] = field(default_factory=dict)
+    evaluations: dict[str, dict[str, Any]] = field(default_factory=dict)
+    trajectories: dict[str, Any] = field(default_factory=dict)
+    seeds: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, str] = field(default_factory=dict)
+    step_times: dict[str, float] = field(default_factory=dict)
+    started: float = field(default_factory=time.perf_counter)
+    wall_time: float | None = None
+    console: Any = None
+
+    @property
+    def final_stage(self) -> str:
+        """The last stage of the curriculum (SSVIPER's scenario, the main test stage)."""
+        return self.scenarios[-1]
+
+    @property
+    def test_stages(self) -> list[str]:
+        """The stages every policy is tested on (final stage last)."""
+        return list(self.scenarios) if self.config.test_stages == "all" else [self.final_stage]
+
+    def summary(self, policy: str, stage: str | None = None) -> dict[str, Any]:
+        """Test summary of ``policy`` on ``stage`` (default: the final stage)."""
+        return self.evaluations[policy][stage or self.final_stage].summary
+
+    def log(self, message: str) -> None:
+        """Print a line (when verbose)."""
+        if self.verbose and self.console is not None:
+            self.console.print(message)
+
+
+# ---------------------------------------------------------------------------- the steps
+def load_expert(run: DemoRun) -> None:
+    """Load the expert and note what it is: file, checksum, algorithm, manifest."""
+    from msviper_gym.experts import load_expert as load
+
+    if run.expert is None:
+        run.expert = load(run.expert_path)
+    digest = None
+    if run.expert_path.is_file():
+        digest = hashlib.sha256(run.expert_path.read_bytes()).hexdigest()
+    manifest_path = run.expert_path.with_name("manifest.json")
+    manifest = None
+    if manifest_path.is_file():
+        try:
+            manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            manifest = {"error": f"unreadable manifest: {exc}"}
+    run.expert_info = {
+        "path": str(run.expert_path),
+        "sha256": digest,
+        "fingerprint": run.expert.fingerprint(),
+        "manifest": manifest,
+    }
+    run.policies["expert"] = PolicyEntry(
+        "expert", LABELS["expert"], run.expert, source=f"{run.expert_path.name} ({run.expert.name})"
+    )
+    run.log(
+        f"expert: {run.expert_path} ({run.expert.fingerprint()}); "
+        f"stages: {' → '.join(run.scenarios)}"
+    )
+
+
+def _distil(run: DemoRun, preset: str) -> None:
+    """Distil the expert with ``preset`` at the run's budget and add the tree to the policies."""
+    from msviper_gym.distill import make_distiller
+
+    c = run.config
+    distiller = make_distiller(
+        preset,
+        scenarios=list(run.scenarios),
+        n_iter=c.n_iter,
+        n_trajectories=c.n_trajectories,
+        sample_size=c.sample_size,
+        n_eval_episodes=c.n_eval_episodes,
+        trajectory_length=c.trajectory_length,
+        eval_max_steps=c.max_steps,
+        seed=c.seed,
+        verbose=1 if run.verbose else 0,
+    )
+    distiller.fit(run.expert, env_id=c.env_id)
+    best = distiller.history_[distiller.best_index_]
+    run.distillers[preset] = distiller
+    run.policies[preset] = PolicyEntry(
+        preset,
+        LABELS[preset],
+        distiller.tree_,
+        tree=distiller.decision_tree_,
+        source=(
+            f"iteration {distiller.best_index_ + 1} of {len(distiller.history_)} "
+            f"({best['scenario']}, {best['samples']} samples in D), best of "
+            f"{len(distiller.history_)} candidates by {c.n_eval_episodes} selection trials"
+        ),
+    )
+    run.log(
+        f"{LABELS[preset]}: selected iteration {distiller.best_index_ + 1}: "
+        f"{best['nodes']} nodes, depth {best['depth']}"
+    )
+
+
+def distil_ssviper(run: DemoRun) -> None:
+    """SSVIPER: Algorithm 1 on the final stage only (N iterations)."""
+    _distil(run, "ssviper")
+
+
+def distil_msviper(run: DemoRun) -> None:
+    """MSVIPER: Algorithm 1 on every stage in curriculum order (N iterations each)."""
+    _distil(run, "msviper")
+
+
+def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _: None) -> None:
+    """Test every policy on every test stage with the held-out seeds (after checking that no
+    training or selection episode of the distillers used one of them)."""
+    from msviper_gym.evaluation import evaluate
+    from msviper_gym.rollouts import RolloutEngine
+
+    c = run.config
+    test = held_out_seeds(c.seed, c.n_test_episodes)
+    train, select = used_seeds(run.distillers)
+    shared = (set(test) & train) | (set(test) & select)
+    if shared:
+        raise DemoError(f"test seeds {sorted(shared)[:5]} were used in distillation; change --seed")
+    run.seeds.update(
+        distillation_seed=c.seed,
+        test_seeds=[test.start, test.stop - 1],
+        trajectory_seed=c.test_seed,
+        training_seeds_used=len(train),
+        selection_seeds_used=len(select),
+        training_seed_range=[min(train), max(train)] if train else None,
+        selection_seed_range=[min(select), max(select)] if select else None,
+        test_disjoint_from_training_and_selection=True,
+    )
+    parts = len(run.policies) * len(run.test_stages)
+    with RolloutEngine("inprocess") as engine:
+        for name, entry in run.policies.items():
+            run.evaluations[name] = {}
+            for stage in run.test_stages:
+                run.evaluations[name][stage] = evaluate(
+                    entry.policy,
+                    c.env_id,
+                    stage,
+                    c.n_test_episodes,
+                    c.test_seed,
+                    max_steps=c.max_steps,
+                    engine=engine,
+                )
+                advance(1.0 / parts)
+    for name in run.policies:
+        s = run.summary(name)
+        run.log(
+            f"{run.policies[name].label} on {run.final_stage}: reward/ts "
+            f"{s['reward_per_timestep']:.3f}, success {_pct(s['success_rate'])}, "
+            f"collision {_pct(s['collision_rate'])}"
+        )
+
+
+def record_trajectories(run: DemoRun, advance: Callable[[float], None] = lambda _: None) -> None:
+    """Run every policy once on the trajectory seed of the final stage and keep the path."""
+    from msviper_gym.report import record_trajectory
+
+    c = run.config
+    for name, entry in run.policies.items():
+        run.trajectories[name] = record_trajectory(
+            entry.policy,
+            c.env_id,
+            run.final_stage,
+            c.test_seed,
+            name=entry.label,
+            max_steps=c.max_steps,
+            render_size=c.render_size,
+        )
+        advance(1.0 / len(run.policies))
+
+
+def write_report(run: DemoRun) -> None:
+    """Write the report directory (see :func:`_readme` for what README.md holds)."""
+    from msviper_gym import report
+
+    out = run.out
+    files: dict[str, str] = {}
+    # trees: text, DOT, JSON
+    for name, entry in run.policies.items():
+        if entry.tree is not None:
+            for kind, path in report.write_tree_files(entry.tree, out / "trees", name).items():
+                files[f"tree {name} {kind}"] = _rel(path, out)
+    # tree size and reward against samples, and its data
+    histories = {LABELS.get(k, k): [d.history_] for k, d in run.distillers.items()}
+    if histories:
+        selected = {LABELS.get(k, k): [d.best_index_] for k, d in run.distillers.items()}
+        files["plot learning curves"] = _rel(
+            report.plot_learning_curves(
+                histories,
+                out / "plots" / "learning_curves.png",
+                selected=selected,
+                title=f"Tree size and reward against samples ({run.config.env_id})",
+            ),
+            out,
+        )
+        files["data learning curves"] = _rel(
+            report.write_csv(
+                out / "plots" / "learning_curves.csv", _CURVE_COLUMNS, _curve_rows(run.distillers)
+            ),
+            out,
+        )
+    # trajectories
+    for name, traj in run.trajectories.items():
+        files[f"trajectory {name}"] = _rel(
+            report.plot_trajectory(traj, out / "trajectories" / f"{name}.png"), out
+        )
+    if run.trajectories:
+        files["trajectories compared"] = _rel(
+            report.plot_trajectories(
+                {run.policies[k].label: t for k, t in run.trajectories.items()},
+                out / "trajectories" / "all.png",
+            ),
+            out,
+        )
+        files["trajectory data"] = _rel(
+            report.write_json(
+                out / "trajectories" / "trajectories.json",
+                {k: {**t.summary(), "path": t.poses[:, :2]} for k, t in run.trajectories.items()},
+            ),
+            out,
+        )
+    # every test episode, then every metric
+    files["episodes"] = _rel(
+        report.write_json(
+            out / "episodes.json",
+            {
+                name: {stage: ev.to_dict() for stage, ev in stages.items()}
+                for name, stages in run.evaluations.items()
+            },
+        ),
+        out,
+    )
+    files["metrics"] = "metrics.json"
+    files["report"] = "README.md"
+    run.files = files
+    run.wall_time = time.perf_counter() - run.started
+    report.write_json(out / "metrics.json", _metrics(run))
+    report.write_text(out / "README.md", _readme(run))
+
+
+@dataclass(frozen=True)
+class Step:
+    """One named step of the pipeline: ``run(demo_run)`` does it. ``cost(config, n_stages)``
+    estimates its share of the work (in test-episode equivalents) for the progress bar's ETA. A
+    step with ``reports_progress`` is called as ``run(demo_run, advance)`` and calls
+    ``advance(fraction)`` as it goes (fractions of its own work, summing to 1)."""
+
+    name: str
+    run: Callable[..., None]
+    cost: Callable[[DemoConfig, int], float]
+    reports_progress: bool = False
+
+
+# Work estimates for the ETA, in test-episode equivalents (one expert test episode took about
+# 0.05 s in the measurement of DEFAULT_BUDGET; a distillation iteration about 15 of them).
+def _distil_cost(final_only: bool) -> Callable[[DemoConfig, int], float]:
+    def cost(c: DemoConfig, n_stages: int) -> float:
+        iterations = c.n_iter * (1 if final_only else n_stages)
+        return iterations * (0.4 * (c.n_trajectories + c.n_eval_episodes) + c.sample_size / 5000)
+
+    return cost
+
+
+def _evaluate_cost(c: DemoConfig, n_stages: int) -> float:
+    return 3 * c.n_test_episodes * (n_stages if c.test_stages == "all" else 1)
+
+
+#: The demo, in order (see the module docstring). A new step is one more line here.
+PIPELINE: tuple[Step, ...] = (
+    Step("load expert", load_expert, lambda c, n: 50.0),
+    Step("distil SSVIPER", distil_ssviper, _distil_cost(final_only=True)),
+    Step("distil MSVIPER", distil_msviper, _distil_cost(final_only=False)),
+    # A "detect and fix" step goes here: it adds the edited tree to run.policies, and the steps
+    # below test, draw and report it with the others.
+    Step("evaluate", evaluate_policies, _evaluate_cost, reports_progress=True),
+    Step("render trajectories", record_trajectories, lambda c, n: 10.0, reports_progress=True),
+    Step("write report", write_report, lambda c, n: 40.0),
+)
+
+
+# ---------------------------------------------------------------------------- running
+def resolve_expert_path(path: str | None, expert: Any = None) -> Path:
+    """The expert file to use: ``path``, or the shipped Indoor expert when ``path`` is ``None``;
+    checked to exist unless an ``expert`` object is given (then its name stands for the path)."""
+    if path is not None:
+        if expert is None and not Path(path).is_file():
+            raise DemoError(
+                f"expert file {path!r} does not exist; expected an SB3 model .zip (--expert ZIP)"
+            )
+        return Path(path)
+    if expert is not None:
+        return Path(str(getattr(expert, "name", "expert")))
+    from msviper_gym.resources import expert_path as shipped
+
+    try:
+        return shipped("indoor")
+    except FileNotFoundError as exc:
+        raise DemoError(f"{exc}; pass --expert ZIP to use another expert") from None
+
+
+def _curriculum(config: DemoConfig) -> list[str]:
+    """The stages E: ``config.scenarios``, else the env's own curriculum order."""
+    from msviper_gym.rollouts import as_env_factory
+
+    if config.scenarios is not None:
+        return list(config.scenarios)
+    names = as_env_factory(config.env_id).scenario_names()
+    if not names:
+        raise DemoError(f"{config.env_id} declares no curriculum; give the stages (scenarios=...)")
+    return list(names)
+
+
+def prepare(
+    config: DemoConfig, *, expert: Any = None, command: str = "", verbose: bool = True
+) -> DemoRun:
+    """Check the settings, the expert file and the output folder before any work, resolve the
+    curriculum and create the folder. ``expert`` (an Expert, SB3 model or callable) replaces loading ``config.expert``."""
+    from msviper_gym.report import prepare_output_dir
+
+    config.validate()
+    expert_path = resolve_expert_path(config.expert, expert)
+    scenarios = _curriculum(config)
+    out = prepare_output_dir(config.out, prefix="demo")
+    run = DemoRun(config=config, out=out, expert_path=expert_path, command=command, verbose=verbose)
+    run.scenarios = scenarios
+    if expert is not None:
+        from msviper_gym.experts import as_expert
+
+        run.expert = as_expert(expert)
+    return run
+
+
+def run_demo(
+    config: DemoConfig | None = None,
+    *,
+    expert: Any = None,
+    command: str = "",
+    verbose: bool = True,
+    pipeline: Sequence[Step] = PIPELINE,
+) -> DemoRun:
+    """Run ``pipeline`` (default :data:`PIPELINE`) with ``config`` and return the run; the
+    report is in ``run.out``. ``verbose`` shows a progress bar with an ETA and a line per step.
+    """
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    run = prepare(config or DemoConfig(), expert=expert, command=command, verbose=verbose)
+    console = Console()
+    run.console = console
+    c = run.config
+    n_stages = len(run.scenarios)
+    columns = (
+        TextColumn("[bold]demo[/bold] {task.description}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TextColumn("elapsed"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    run.log(
+        f"demo of {c.env_id}: N={c.n_iter} M={c.n_trajectories} n_s={c.sample_size} "
+        f"n_cv={c.n_eval_episodes}, {c.n_test_episodes} test episodes per stage "
+        f"({c.test_stages} stages), seed {c.seed} (test seeds from {c.test_seed}); "
+        f"report: {run.out}"
+    )
+    with Progress(*columns, console=console, disable=not verbose, transient=False) as progress:
+        task = progress.add_task("", total=sum(s.cost(c, n_stages) for s in pipeline))
+        for k, step in enumerate(pipeline):
+            cost = step.cost(c, n_stages)
+            progress.update(task, description=f"[{k + 1}/{len(pipeline)}] {step.name}")
+            run.log(f"[bold]── {k + 1}/{len(pipeline)} {step.name}[/bold]")
+            start_done = progress.tasks[0].completed
+            t0 = time.perf_counter()
+            if step.reports_progress:
+                step.run(run, lambda fraction, w=cost: progress.advance(task, fraction * w))
+            else:
+                step.run(run)
+            run.step_times[step.name] = time.perf_counter() - t0
+            progress.update(task, completed=start_done + cost)
+    run.wall_time = time.perf_counter() - run.started
+    # the report's timings include everything but its own writing; rewrite metrics with the end
+    from msviper_gym.report import write_json
+
+    if (run.out / "metrics.json").is_file():
+        write_json(run.out / "metrics.json", _metrics(run))
+    if verbose:
+        console.print(f"demo finished in {_duration(run.wall_time)}; the report is")
+        console.print(str(run.out / "README.md"), soft_wrap=True, highlight=False, markup=False)
+    return run
+
+
+# ---------------------------------------------------------------------------- helpers
+def used_seeds(distillers: Mapping[str, Any]) -> tuple[set[int], set[int]]:
+    """Episode seeds the fitted distillers trained on and selected with, read from their
+    ``history_``: ``(training seeds, selection seeds)``."""
+    train: set[int] = set()
+    select: set[int] = set()
+    for d in distillers.values():
+        m = int(d.n_trajectories)
+        for row in d.history_:
+            train.update(range(int(row["rollout_seed"]), int(row["rollout_seed"]) + m))
+            select.update(int(tr["seed"]) for tr in row.get("eval_trials", []))
+    return train, select
+
+
+_CURVE_COLUMNS = (
+    "method",
+    "iteration",
+    "scenario",
+    "samples",
+    "train_samples",
+    "nodes",
+    "depth",
+    "reward_per_timestep",
+    "success_rate",
+    "selected",
+)
+
+
+def _curve_rows(distillers: Mapping[str, Any]) -> list[list[Any]]:
+    rows = []
+    for name, d in distillers.items():
+        for row in d.history_:
+            rows.append(
+                [
+                    name,
+                    row["iteration"],
+                    row["scenario"],
+                    row["samples"],
+                    row["train_samples"],
+                    row["nodes"],
+                    row["depth"],
+                    row["reward_per_timestep"],
+                    row["success_rate"],
+                    row["iteration"] == d.best_index_,
+                ]
+            )
+    return rows
+
+
+def _rel(path: Path, root: Path) -> str:
+    return path.relative_to(root).as_posix()
+
+
+def _pct(value: float | None) -> str:
+    from msviper_gym.report import fmt
+
+    return fmt(value, "percent")
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from msviper_gym._version import __version__
+
+    out = {"msviper-gym": __version__, "python": platform.python_version()}
+    for dist in ("gymnasium", "stable-baselines3", "scikit-learn", "numpy", "torch"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            continue
+    return out
+
+
+def _tree_shape(entry: PolicyEntry) -> tuple[int | None, int | None]:
+    if entry.tree is None:
+        return None, None
+    return int(entry.tree.node_count), int(entry.tree.depth)
+
+
+def _history_rows(history: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in row.items() if k != "eval_trials"} for row in history]
+
+
+def _metrics(run: DemoRun) -> dict[str, Any]:
+    """Everything measured, in one JSON document."""
+    policies = {}
+    for name, entry in run.policies.items():
+        nodes, depth = _tree_shape(entry)
+        policies[name] = {
+            "label": entry.label,
+            "source": entry.source,
+            "nodes": nodes,
+            "depth": depth,
+            "test": {stage: ev.summary for stage, ev in run.evaluations.get(name, {}).items()},
+        }
+    distillation = {
+        name: {
+            "params": {k: v for k, v in d.get_params().items() if k != "verbose"},
+            "best_index": d.best_index_,
+            "selection": d.selection_,
+            "dataset": d.dataset_,
+            "scenarios": d.scenarios_,
+            "eval_scenarios": d.eval_scenarios_,
+            "fit_time": d.fit_time_,
+            "history": _history_rows(d.history_),
+        }
+        for name, d in run.distillers.items()
+    }
+    return {
+        "command": run.command,
+        "config": asdict(run.config),
+        "expert": run.expert_info,
+        "env_id": run.config.env_id,
+        "scenarios": run.scenarios,
+        "final_stage": run.final_stage if run.scenarios else None,
+        "test_stages": run.test_stages if run.scenarios else [],
+        "seeds": run.seeds,
+        "policies": policies,
+        "distillation": distillation,
+        "trajectories": {k: t.summary() for k, t in run.trajectories.items()},
+        "files": run.files,
+        "step_times": run.step_times,
+        "wall_time": run.wall_time,
+        "versions": _versions(),
+        "platform": platform.platform(),
+        "created": datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def _readme(run: DemoRun) -> str:
+    """README.md: the results table first, then the pictures, the trees and every setting."""
+    from msviper_gym.experiments.table1 import PAPER_TABLE1, findings
+    from msviper_gym.report import fmt, markdown_table
+    from msviper_gym.tree.export import export_text
+
+    c = run.config
+    final = run.final_stage
+    lines = [f"# MSVIPER demo: {c.env_id}", ""]
+    lines.append(
+        f"The expert `{run.expert_path.name}` was distilled into decision trees with SSVIPER "
+        f"(N = {c.n_iter} iterations on the final stage, `{final}`) and MSVIPER (N = {c.n_iter} "
+        f"iterations on each stage of {' → '.join(f'`{s}`' for s in run.scenarios)}), M = "
+        f"{c.n_trajectories} expert trajectories per iteration, n_s = {c.sample_size:,} "
+        f"samples per tree, the best of the candidates by n_cv = {c.n_eval_episodes} trials. "
+        f"Every policy was then tested on {c.n_test_episodes} held-out episodes per stage "
+        "(seeds no training or selection episode used)."
+        + (
+            " **Quick budget** (`--quick`): the numbers only show that the pipeline runs."
+            if c.quick
+            else ""
+        )
+    )
+    lines += [
+        "",
+        f"## Results on the final stage (`{final}`, {c.n_test_episodes} test episodes)",
+        "",
+    ]
+    headers = [
+        "policy",
+        "reward/ts (test)",
+        "nodes",
+        "depth",
+        "episode time (s)",
+        "success",
+        "collision",
+        "timeout",
+    ]
+    rows = []
+    ours: dict[str, dict[str, Any]] = {}
+    for name, entry in run.policies.items():
+        s = run.summary(name)
+        nodes, depth = _tree_shape(entry)
+        ours[name] = {
+            "reward_per_timestep": s["reward_per_timestep"],
+            "nodes": nodes,
+            "depth": depth,
+            "episode_time": s["mean_episode_time"],
+        }
+        rows.append(
+            [
+                entry.label,
+                fmt(s["reward_per_timestep"]),
+                fmt(nodes, "int"),
+                fmt(depth, "int"),
+                fmt(s["mean_episode_time"], digits=2),
+                fmt(s["success_rate"], "percent"),
+                fmt(s["collision_rate"], "percent"),
+                fmt(s["timeout_rate"], "percent"),
+            ]
+        )
+    lines.append(markdown_table(headers, rows))
+    lines.append(
+        "reward/ts: total reward over total steps of all test episodes (Table I's measure); "
+        "episode time: mean simulated seconds per episode; success, collision and timeout: "
+        "share of test episodes ending so."
+        + (
+            f" Episodes were cut at {c.max_steps} steps (`max_steps`), so some end in none of "
+            "the three."
+            if c.max_steps
+            else ""
+        )
+    )
+    lines += ["", "What these numbers show (computed from the table above):", ""]
+    lines += [f"- {text}" for text in findings(ours)]
+    lines += ["", "The paper's Table I (obstacle avoidance), for reference:", ""]
+    lines.append(
+        markdown_table(
+            ["policy", "reward/ts (test)", "nodes", "depth", "runtime (s)"],
+            [
+                [
+                    LABELS.get(k, k),
+                    fmt(v["reward_per_timestep"], digits=2),
+                    fmt(v["nodes"], "int"),
+                    fmt(v["depth"], "int"),
+                    fmt(v["episode_time"], digits=2),
+                ]
+                for k, v in PAPER_TABLE1.items()
+            ],
+        )
+    )
+    if len(run.test_stages) > 1:
+        lines += [
+            "",
+            "## Every stage",
+            "",
+            f"reward/ts (test) and success rate per stage, {c.n_test_episodes} episodes each:",
+            "",
+        ]
+        stage_rows = []
+        for name, entry in run.policies.items():
+            cells = [entry.label]
+            for stage in run.test_stages:
+                s = run.summary(name, stage)
+                cells.append(
+                    f"{fmt(s['reward_per_timestep'])} · {fmt(s['success_rate'], 'percent')}"
+                )
+            stage_rows.append(cells)
+        lines.append(markdown_table(["policy", *[f"`{s}`" for s in run.test_stages]], stage_rows))
+    if "plot learning curves" in run.files:
+        lines += [
+            "",
+            "## Tree size and reward against samples",
+            "",
+            f"![tree size and reward against samples]({run.files['plot learning curves']})",
+            "",
+            "One point per iteration (candidate tree): its node count and its reward/ts in "
+            "the selection trials, against the samples aggregated in D so far; the star is "
+            "the selected tree; dotted lines mark where MSVIPER moves to the next stage. "
+            "SSVIPER's selection trials run on the final stage, MSVIPER's are spread over "
+            "every stage, so the two reward curves are not on the same footing (the test "
+            "results above are). "
+            f"Data: [`{run.files['data learning curves']}`]"
+            f"({run.files['data learning curves']}).",
+        ]
+    if run.trajectories:
+        lines += [
+            "",
+            f"## Trajectories (`{final}`, seed {c.test_seed})",
+            "",
+            "Every policy from the same start in the same world (test episode 0). The "
+            "background is the env's own rendering at the start; the line is the robot's "
+            "path, orange lines are the pedestrians' tracks; the end marker is a star "
+            "(goal reached), a cross (collision) or a square (timeout).",
+            "",
+            f"![all policies]({run.files['trajectories compared']})",
+            "",
+        ]
+        for name, traj in run.trajectories.items():
+            label = run.policies[name].label
+            lines.append(
+                f"**{label}**: {traj.outcome} after {traj.duration:.1f} s, reward "
+                f"{traj.total_reward:.2f}."
+            )
+            lines += ["", f"![{label}]({run.files[f'trajectory {name}']})", ""]
+    trees = [(n, e) for n, e in run.policies.items() if e.tree is not None]
+    if trees:
+        lines += ["## The trees", ""]
+        for name, entry in trees:
+            nodes, depth = _tree_shape(entry)
+            lines.append(
+                f"**{entry.label}** ({nodes} nodes, depth {depth}; {entry.source}): "
+                f"[text]({run.files[f'tree {name} text']}), "
+                f"[Graphviz DOT]({run.files[f'tree {name} dot']}) (`dot -Tsvg`), "
+                f"[JSON]({run.files[f'tree {name} json']}) (`DecisionTree.load`, "
+                "`msviper tree show`)."
+            )
+            lines.append("")
+        main = run.policies.get("msviper", trees[-1][1])
+        lines += [
+            f"The top of the {main.label} tree (depth ≤ 3):",
+            "",
+            "```",
+            export_text(main.tree, max_depth=3, decimals=2).rstrip(),
+            "```",
+            "",
+        ]
+    lines += ["## Settings and seeds", ""]
+    settings = [
+        ["command", f"`{run.command}`" if run.command else "(library call)"],
+        ["env", f"`{c.env_id}`"],
+        ["expert", f"`{run.expert_info.get('path')}`"],
+        ["expert sha256", f"`{run.expert_info.get('sha256')}`"],
+        ["expert fingerprint", f"`{run.expert_info.get('fingerprint')}`"],
+        ["curriculum E", " → ".join(run.scenarios)],
+        ["N (iterations per stage)", c.n_iter],
+        ["M (trajectories per iteration)", c.n_trajectories],
+        ["l_t (trajectory length)", c.trajectory_length or "env time limit"],
+        ["n_s (samples per tree)", f"{c.sample_size:,}"],
+        ["n_cv (selection trials per candidate)", c.n_eval_episodes],
+        ["test episodes per stage", c.n_test_episodes],
+        ["test stages", ", ".join(run.test_stages)],
+        ["episode step cap", c.max_steps or "env time limit"],
+        ["seed (distillation)", c.seed],
+        [
+            "training episode seeds",
+            _range(run.seeds.get("training_seed_range"))
+            + f" ({run.seeds.get('training_seeds_used', 0)} seeds)",
+        ],
+        [
+            "selection trial seeds",
+            _range(run.seeds.get("selection_seed_range"))
+            + f" ({run.seeds.get('selection_seeds_used', 0)} seeds)",
+        ],
+        [
+            "test episode seeds",
+            _range(run.seeds.get("test_seeds")) + " (checked: disjoint from the two above)",
+        ],
+        ["trajectory seed", c.test_seed],
+    ]
+    lines.append(markdown_table(["setting", "value"], settings, align=["l", "l"]))
+    manifest = run.expert_info.get("manifest")
+    if isinstance(manifest, Mapping):
+        keys = [k for k in ("command", "seed", "commit", "wall_seconds") if k in manifest]
+        if keys:
+            lines += [
+                "",
+                "The expert's manifest: "
+                + "; ".join(f"{k}: `{_manifest_value(manifest[k])}`" for k in keys)
+                + ".",
+            ]
+    lines += ["", "## Run", ""]
+    lines.append(
+        markdown_table(
+            ["step", "time (s)"],
+            [[name, f"{seconds:.1f}"] for name, seconds in run.step_times.items()],
+        )
+    )
+    total = run.wall_time if run.wall_time is not None else time.perf_counter() - run.started
+    versions = ", ".join(f"{k} {v}" for k, v in _versions().items())
+    lines += [
+        "",
+        f"Wall time before writing the report: {total:.1f} s. {versions}. "
+        f"{platform.platform()}; {_cpus()} CPUs.",
+        "",
+    ]
+    lines += ["## Files", ""]
+    lines += [
+        f"- [`{path}`]({path}): {_describe_file(key, run)}"
+        for key, path in sorted(run.files.items(), key=lambda x: x[1])
+    ]
+    return "\n".join(lines) + "\n"
+
+
+_FILE_TEXT = {
+    "plot learning curves": "tree size and candidate reward against samples (plot)",
+    "data learning curves": "the data of that plot, one row per iteration (CSV)",
+    "trajectories compared": "every policy's path on the trajectory seed, one picture",
+    "trajectory data": "the trajectories' outcomes and paths (JSON)",
+    "episodes": "every test episode of every policy on every stage (JSON)",
+    "metrics": "every setting, seed, history and measure of the run (JSON)",
+    "report": "this report",
+}
+_TREE_TEXT = {
+    "text": "as text (`export_text`)",
+    "dot": "as Graphviz DOT (`export_graphviz`)",
+    "json": "as JSON (`DecisionTree.load`)",
+}
+
+
+def _describe_file(key: str, run: DemoRun) -> str:
+    """What the report file with id ``key`` holds."""
+    if key in _FILE_TEXT:
+        return _FILE_TEXT[key]
+    kind, _, rest = key.partition(" ")
+    if kind == "tree":
+        name, _, fmt_ = rest.rpartition(" ")
+        return f"the {_label(run, name)} tree {_TREE_TEXT.get(fmt_, fmt_)}"
+    if kind == "trajectory":
+        return f"the {_label(run, rest)} trajectory, with frames"
+    return key
+
+
+def _label(run: DemoRun, name: str) -> str:
+    entry = run.policies.get(name)
+    return entry.label if entry is not None else name
+
+
+def _manifest_value(value: Any) -> str:
+    """A manifest entry for the README: a command given as a list reads as a command line."""
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        import shlex
+
+        return shlex.join(value)
+    return str(value)
+
+
+def _range(pair: Sequence[int] | None) -> str:
+    return f"{pair[0]} … {pair[1]}" if pair else "n/a"
+
+
+def _cpus() -> int:
+    return os.cpu_count() or 1

@@ -1,0 +1,708 @@
+"""Write report directories: Markdown tables, JSON and CSV data, plots, trajectory images, trees.
+
+The building blocks of the reports that ``msviper demo`` and ``msviper experiment`` write. Each
+function does one thing and takes plain data (dicts, lists, arrays), so a report can be rebuilt
+from the JSON it saved:
+
+* text: :func:`fmt`, :func:`fmt_mean_std`, :func:`markdown_table`;
+* data files: :func:`to_jsonable`, :func:`write_json`, :func:`write_csv`, :func:`write_text`;
+* trees: :func:`write_tree_files` (text, Graphviz DOT and JSON of a
+  :class:`~msviper_gym.tree.DecisionTree`);
+* plots (matplotlib, drawn on an Agg canvas, never through ``pyplot``):
+  :func:`plot_learning_curves` (tree size and reward against samples, from a distiller's
+  ``history_``, one or several seeds per method);
+* trajectories: :func:`record_trajectory` runs one episode and keeps the robot's path, the
+  pedestrians' tracks and a few rendered frames; :func:`plot_trajectory` draws one policy's
+  episode (the env's own ``rgb_array`` frame as background, the path on top, a strip of frames
+  below); :func:`plot_trajectories` puts several policies' paths over one background.
+
+The trajectory functions need an env that renders ``rgb_array`` frames and exposes a world
+snapshot (``env.unwrapped.world`` with ``robot``, ``goal``, ``room`` and ``ped_pos``), as
+``MSViper/Indoor-v0`` does.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from msviper_gym.errors import MsviperError
+
+__all__ = [
+    "POLICY_COLORS",
+    "ReportError",
+    "Trajectory",
+    "fmt",
+    "fmt_mean_std",
+    "frame_extent",
+    "markdown_table",
+    "plot_learning_curves",
+    "plot_trajectories",
+    "plot_trajectory",
+    "prepare_output_dir",
+    "record_trajectory",
+    "to_jsonable",
+    "write_csv",
+    "write_json",
+    "write_text",
+    "write_tree_files",
+]
+
+#: Line colour of each policy in every plot (other names cycle through ``_EXTRA_COLORS``).
+POLICY_COLORS: dict[str, str] = {
+    "expert": "#222222",
+    "expert nn": "#222222",
+    "ssviper": "#d95f02",
+    "msviper": "#7570b3",
+    "bc": "#e7298a",
+    "viper": "#1b9e77",
+}
+_EXTRA_COLORS = ("#66a61e", "#e6ab02", "#a6761d", "#1f78b4", "#b2182b")
+_OUTCOME_MARKERS = {
+    "success": ("*", "#1a9850"),
+    "collision": ("X", "#d73027"),
+    "timeout": ("s", "#636363"),
+    "cut": ("D", "#636363"),
+}
+
+
+class ReportError(MsviperError, ValueError):
+    """Data a report function cannot use (an empty table, an env without a world snapshot)."""
+
+
+# ---------------------------------------------------------------------------- text
+def fmt(value: Any, kind: str = "float", digits: int = 3) -> str:
+    """Format one table cell: ``"float"`` (``digits`` decimals), ``"percent"`` (a rate in
+    [0, 1] as ``"42.0%"``), ``"int"`` (rounded) or ``"text"``; ``None`` and NaN read ``"n/a"``."""
+    if value is None:
+        return "n/a"
+    if kind == "text":
+        return str(value)
+    number = float(value)
+    if math.isnan(number):
+        return "n/a"
+    if kind == "percent":
+        return f"{100.0 * number:.{max(0, digits - 2)}f}%"
+    if kind == "int":
+        return f"{round(number):d}"
+    if kind == "float":
+        return f"{number:.{digits}f}"
+    raise ReportError(f"unknown cell kind {kind!r}; expected float, percent, int or text")
+
+
+def fmt_mean_std(values: Sequence[Any], kind: str = "float", digits: int = 3) -> str:
+    """``"mean ± std"`` of ``values`` (sample standard deviation, ddof=1), ``None`` values left
+    out; a single value prints alone, no values print ``"n/a"``."""
+    known = [float(v) for v in values if v is not None and not math.isnan(float(v))]
+    if not known:
+        return "n/a"
+    mean = float(np.mean(known))
+    if len(known) == 1:
+        return fmt(mean, kind, digits)
+    std = float(np.std(known, ddof=1))
+    if kind == "int":
+        return f"{mean:.0f} ± {std:.0f}"
+    return f"{fmt(mean, kind, digits)} ± {fmt(std, kind, digits)}"
+
+
+def _cell(value: Any) -> str:
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(
+    headers: Sequence[str], rows: Sequence[Sequence[Any]], *, align: Sequence[str] | None = None
+) -> str:
+    """A GitHub-flavoured Markdown table; ``align`` holds ``"l"``, ``"r"`` or ``"c"`` per column
+    (default: the first column left, the others right)."""
+    if not headers:
+        raise ReportError("a table needs at least one column")
+    n = len(headers)
+    for k, row in enumerate(rows):
+        if len(row) != n:
+            raise ReportError(f"row {k} has {len(row)} cells; the table has {n} columns")
+    align = list(align) if align is not None else ["l", *["r"] * (n - 1)]
+    rules = {"l": ":---", "r": "---:", "c": ":---:"}
+    try:
+        rule = [rules[a] for a in align]
+    except KeyError as exc:
+        raise ReportError(f"unknown alignment {exc.args[0]!r}; expected 'l', 'r' or 'c'") from None
+    lines = [
+        "| " + " | ".join(_cell(h) for h in headers) + " |",
+        "| " + " | ".join(rule) + " |",
+    ]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------- data files
+def prepare_output_dir(out: str | os.PathLike[str] | None, *, prefix: str = "report") -> Path:
+    """Create and return the report folder: ``out``, or ``reports/<prefix>-<timestamp>`` when
+    ``None``. An existing non-empty folder is refused (a report never overwrites another), and
+    the folder is checked writable before any work is done."""
+    from datetime import datetime
+
+    if out is None:
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        path = Path("reports") / f"{prefix}-{stamp}"
+        k = 1
+        while path.exists():
+            path = Path("reports") / f"{prefix}-{stamp}-{k}"
+            k += 1
+    else:
+        path = Path(out)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise ReportError(
+            f"output folder {str(path)!r} exists and is not empty; choose a new --out or remove it"
+        )
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_text("", encoding="utf-8")
+        probe.unlink()
+    except OSError as exc:
+        raise ReportError(
+            f"cannot write the report to {str(path)!r}: {exc.strerror or exc}"
+        ) from exc
+    return path
+
+
+def to_jsonable(obj: Any) -> Any:
+    """``obj`` with numpy scalars and arrays, paths, tuples, sets and dataclasses turned into
+    JSON types; non-finite floats become ``None`` (strict JSON has no NaN or infinity)."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, list | tuple | set | frozenset):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    if obj is None or isinstance(obj, str | int):
+        return obj
+    return str(obj)
+
+
+def write_json(path: str | os.PathLike[str], data: Any) -> Path:
+    """Write ``data`` (through :func:`to_jsonable`) as indented strict JSON; return the path."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False)
+    target.write_text(text + "\n", encoding="utf-8")
+    return target
+
+
+def write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8), creating the folder; return the path."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(text, encoding="utf-8")
+    return target
+
+
+def write_csv(
+    path: str | os.PathLike[str], headers: Sequence[str], rows: Sequence[Sequence[Any]]
+) -> Path:
+    """Write a CSV file with a header row; ``None`` cells are left empty."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with target.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(headers)
+        for row in rows:
+            writer.writerow(["" if v is None else to_jsonable(v) for v in row])
+    return target
+
+
+def write_tree_files(
+    tree: Any, directory: str | os.PathLike[str], stem: str, *, decimals: int = 3
+) -> dict[str, Path]:
+    """Write ``tree`` as ``<stem>.txt`` (:func:`~msviper_gym.tree.export.export_text`, with
+    sample counts), ``<stem>.dot`` (:func:`~msviper_gym.tree.export.export_graphviz`) and
+    ``<stem>.json`` (:meth:`DecisionTree.save`, loadable with ``DecisionTree.load``)."""
+    from msviper_gym.tree.export import export_graphviz, export_text
+
+    folder = Path(directory)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "text": write_text(
+            folder / f"{stem}.txt", export_text(tree, decimals=decimals, show_samples=True)
+        ),
+        "dot": write_text(
+            folder / f"{stem}.dot", export_graphviz(tree, decimals=decimals, graph_name=stem)
+        ),
+        "json": folder / f"{stem}.json",
+    }
+    tree.save(paths["json"])
+    return paths
+
+
+# ---------------------------------------------------------------------------- plots
+def _color(name: str, k: int) -> str:
+    """The colour of policy ``name`` (any case), else the ``k``-th spare colour."""
+    return POLICY_COLORS.get(name.lower(), _EXTRA_COLORS[k % len(_EXTRA_COLORS)])
+
+
+def _new_figure(width: float, height: float) -> Any:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), dpi=100, layout="constrained")
+
+
+def _stage_changes(history: Sequence[Mapping[str, Any]]) -> list[tuple[int, Any]]:
+    """``(iteration index, scenario)`` of the first iteration of every stage."""
+    out: list[tuple[int, Any]] = []
+    for k, row in enumerate(history):
+        if not out or row.get("scenario") != out[-1][1]:
+            out.append((k, row.get("scenario")))
+    return out
+
+
+def plot_learning_curves(
+    runs: Mapping[str, Sequence[Sequence[Mapping[str, Any]]]],
+    path: str | os.PathLike[str],
+    *,
+    selected: Mapping[str, Sequence[int]] | None = None,
+    title: str | None = None,
+) -> Path:
+    """Plot tree size (nodes) and candidate reward/ts against the total samples in D.
+
+    ``runs`` maps a method name to its histories (``Distiller.history_``), one per seed; rows
+    need ``samples``, ``nodes`` and ``reward_per_timestep``. One history is drawn as a line;
+    several as their mean with a ±1 std band, iteration by iteration (x: mean samples).
+    ``selected`` marks each history's chosen iteration (``best_index_``). Stages of a
+    multi-scenario run are shown by dotted lines where a new scenario starts.
+    """
+    if not runs or not any(runs.values()):
+        raise ReportError("plot_learning_curves needs at least one history")
+    fig = _new_figure(8.0, 6.4)
+    ax_nodes, ax_reward = fig.subplots(2, 1, sharex=True)
+    star_label = "selected tree"
+    for k, (name, histories) in enumerate(runs.items()):
+        histories = [h for h in histories if h]
+        if not histories:
+            continue
+        color = _color(name, k)
+        length = min(len(h) for h in histories)
+        samples = np.array([[row["samples"] for row in h[:length]] for h in histories], float)
+        x = samples.mean(axis=0)
+        for ax, key in ((ax_nodes, "nodes"), (ax_reward, "reward_per_timestep")):
+            y = np.array(
+                [
+                    [np.nan if row.get(key) is None else row[key] for row in h[:length]]
+                    for h in histories
+                ],
+                dtype=float,
+            )
+            mean = np.nanmean(y, axis=0)
+            label = name if len(histories) == 1 else f"{name} (mean ± std, {len(histories)} seeds)"
+            ax.plot(x, mean, "-o", color=color, markersize=3.5, linewidth=1.6, label=label)
+            if len(histories) > 1:
+                std = np.nanstd(y, axis=0, ddof=1)
+                ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.18, linewidth=0)
+            for s, history in enumerate(histories):
+                best = (selected or {}).get(name, [])
+                if s < len(best) and 0 <= best[s] < len(history):
+                    row = history[best[s]]
+                    if row.get(key) is not None:
+                        label = star_label if key == "nodes" else None
+                        ax.plot(
+                            row["samples"],
+                            row[key],
+                            marker="*",
+                            markersize=13,
+                            color=color,
+                            markeredgecolor="white",
+                            linestyle="none",
+                            label=label,
+                        )
+                        if label:
+                            star_label = None  # one legend entry for every star
+        stages = _stage_changes(histories[0])
+        if len(stages) > 1:
+            for idx, scenario in stages[1:]:
+                boundary = (x[idx - 1] + x[idx]) / 2.0 if idx < length else x[-1]
+                for ax in (ax_nodes, ax_reward):
+                    ax.axvline(boundary, color=color, linestyle=":", linewidth=1.0, alpha=0.7)
+                ax_nodes.annotate(
+                    f"→ {scenario}",
+                    (boundary, 1.0),
+                    xycoords=("data", "axes fraction"),
+                    xytext=(2, -10),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color=color,
+                )
+    ax_nodes.set_ylabel("tree size (nodes)")
+    ax_reward.set_ylabel("candidate reward / timestep")
+    ax_reward.set_xlabel("total samples in D")
+    for ax in (ax_nodes, ax_reward):
+        ax.grid(True, alpha=0.3)
+    ax_nodes.legend(fontsize=8, loc="lower right")  # sizes grow: the corner stays free
+    ax_nodes.set_title(title or "Tree size and reward against samples")
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(target, format="png")
+    return target
+
+
+# ---------------------------------------------------------------------------- trajectories
+@dataclass
+class Trajectory:
+    """One recorded episode of one policy, for drawing.
+
+    ``poses`` is ``(T + 1, 3)`` (x, y, heading) from the reset to the last step; ``peds`` is
+    ``(T + 1, P, 2)`` pedestrian positions (``None`` when their number changed);
+    ``frames`` maps step numbers to ``rgb_array`` frames rendered at those steps (a replay of
+    the recorded actions; ``replay_consistent`` says whether the replay retraced the path).
+    """
+
+    policy: str
+    scenario: str | None
+    seed: int
+    poses: NDArray[np.float64]
+    goal: NDArray[np.float64]
+    room: tuple[float, float]
+    actions: NDArray[np.int64]
+    rewards: NDArray[np.float64]
+    outcome: str
+    dt: float | None
+    peds: NDArray[np.float64] | None = None
+    frames: dict[int, NDArray[np.uint8]] = field(default_factory=dict)
+    replay_consistent: bool = True
+
+    @property
+    def steps(self) -> int:
+        """Number of steps taken."""
+        return int(self.actions.shape[0])
+
+    @property
+    def total_reward(self) -> float:
+        """Undiscounted return of the episode."""
+        return float(self.rewards.sum())
+
+    @property
+    def duration(self) -> float:
+        """Episode time in seconds (steps when the env has no ``dt``)."""
+        return self.steps * (self.dt if self.dt is not None else 1.0)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready description (without the arrays)."""
+        return {
+            "policy": self.policy,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "steps": self.steps,
+            "episode_time": self.duration,
+            "reward": self.total_reward,
+            "outcome": self.outcome,
+            "start": self.poses[0].tolist(),
+            "end": self.poses[-1].tolist(),
+            "goal": self.goal.tolist(),
+            "frames_at_steps": sorted(self.frames),
+            "replay_consistent": self.replay_consistent,
+        }
+
+
+def _is_indoor(env_id: str) -> bool:
+    import gymnasium as gym
+
+    try:
+        entry = gym.spec(env_id.split(":")[-1]).entry_point
+    except gym.error.Error:
+        return False
+    return isinstance(entry, str) and entry.startswith("msviper_gym.envs.indoor")
+
+
+def _world(env: Any) -> Any:
+    world = getattr(env.unwrapped, "world", None)
+    if world is None or not hasattr(world, "robot"):
+        raise ReportError(
+            f"{env.spec.id if env.spec else type(env.unwrapped).__name__} has no world snapshot "
+            "(env.unwrapped.world with robot, goal, room, ped_pos); trajectories need one"
+        )
+    return world
+
+
+def _outcome(info: Mapping[str, Any], terminated: bool, truncated: bool) -> str:
+    if info.get("collision"):
+        return "collision"
+    if info.get("is_success"):
+        return "success"
+    if info.get("timeout") or truncated:
+        return "timeout"
+    return "cut" if not terminated else "terminated"
+
+
+def record_trajectory(
+    policy: Any,
+    env_id: str,
+    scenario: str | None,
+    seed: int,
+    *,
+    name: str = "policy",
+    max_steps: int | None = None,
+    n_frames: int = 4,
+    render_size: int | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+) -> Trajectory:
+    """Run one episode of ``policy`` reset with ``seed`` and record it for drawing.
+
+    ``policy`` is anything :func:`~msviper_gym.rollouts.as_actor` accepts (a tree, a
+    TreePolicy, an expert). The episode runs without rendering; then the recorded actions are
+    replayed on a fresh env reset with the same seed and ``n_frames`` frames are rendered at
+    evenly spaced steps (the first and the last included). ``max_steps`` caps the episode
+    (default: the env's ``max_episode_steps``, else 1000). ``env_kwargs`` go to ``gym.make``;
+    for msviper-gym's Indoor env the frames leave out the lidar beams (``render_beams=False``)
+    unless ``env_kwargs`` says otherwise, and ``render_size`` sets their side in pixels.
+    """
+    import gymnasium as gym
+
+    from msviper_gym.rollouts import actor_rng, as_actor
+
+    if n_frames < 1:
+        raise ReportError(f"n_frames must be >= 1, got {n_frames}")
+    actor = as_actor(policy)
+    kwargs: dict[str, Any] = {"render_mode": "rgb_array", **dict(env_kwargs or {})}
+    if scenario is not None:
+        kwargs["scenario"] = scenario
+    if _is_indoor(env_id):
+        kwargs.setdefault("render_beams", False)
+    if render_size is not None:
+        kwargs["render_size"] = int(render_size)
+
+    env = gym.make(env_id, **kwargs)
+    try:
+        limit = int(max_steps or (env.spec.max_episode_steps if env.spec else None) or 1000)
+        obs, info = env.reset(seed=int(seed))
+        world = _world(env)
+        poses = [np.asarray(world.robot, dtype=np.float64).copy()]
+        peds = [np.asarray(world.ped_pos, dtype=np.float64).copy()]
+        goal = np.asarray(world.goal, dtype=np.float64).copy()
+        room = (float(world.room[0]), float(world.room[1]))
+        rng = actor_rng(int(seed))
+        actions: list[int] = []
+        rewards: list[float] = []
+        terminated = truncated = False
+        for _ in range(limit):
+            action = int(actor.act(np.asarray(obs)[None], [rng])[0])
+            obs, reward, terminated, truncated, info = env.step(action)
+            world = env.unwrapped.world
+            actions.append(action)
+            rewards.append(float(reward))
+            poses.append(np.asarray(world.robot, dtype=np.float64).copy())
+            peds.append(np.asarray(world.ped_pos, dtype=np.float64).copy())
+            if terminated or truncated:
+                break
+        outcome = _outcome(info, bool(terminated), bool(truncated))
+        dt = getattr(env.unwrapped, "dt", None)
+    finally:
+        env.close()
+
+    pose_arr = np.stack(poses)
+    steps = len(actions)
+    spaced = np.rint(np.linspace(0, steps, min(n_frames, steps + 1))).astype(int)
+    wanted = sorted(set(spaced.tolist()))
+    frames: dict[int, NDArray[np.uint8]] = {}
+    consistent = True
+    replay = gym.make(env_id, **kwargs)
+    try:
+        replay.reset(seed=int(seed))
+        for t in range(steps + 1):
+            if t in wanted:
+                frame = replay.render()
+                if frame is not None:
+                    frames[t] = np.asarray(frame, dtype=np.uint8)
+            robot = np.asarray(replay.unwrapped.world.robot, dtype=np.float64)
+            consistent = consistent and bool(np.allclose(robot, pose_arr[t], atol=1e-9))
+            if t == steps:
+                break
+            replay.step(actions[t])
+    finally:
+        replay.close()
+
+    same_peds = len({p.shape for p in peds}) == 1
+    return Trajectory(
+        policy=name,
+        scenario=scenario,
+        seed=int(seed),
+        poses=pose_arr,
+        goal=goal,
+        room=room,
+        actions=np.asarray(actions, dtype=np.int64),
+        rewards=np.asarray(rewards, dtype=np.float64),
+        outcome=outcome,
+        dt=float(dt) if dt is not None else None,
+        peds=np.stack(peds) if same_peds else None,
+        frames=frames,
+        replay_consistent=consistent,
+    )
+
+
+def frame_extent(room: tuple[float, float], size: int) -> tuple[float, float, float, float]:
+    """World coordinates ``(left, right, bottom, top)`` of the edges of a ``size`` × ``size``
+    frame of the Indoor renderer for a ``room`` of (width, height) metres: it draws the room at
+    a uniform scale, centred, with a 4 % margin and +y up (:mod:`msviper_gym.envs.indoor.render`).
+    Pass it to ``imshow(frame, extent=...)`` to draw in metres over the frame."""
+    width, height = float(room[0]), float(room[1])
+    pad = 0.04 * size
+    scale = (size - 2.0 * pad) / max(width, height)
+    ox = (size - scale * width) / 2.0
+    oy = (size + scale * height) / 2.0
+    return (-ox / scale, (size - ox) / scale, (oy - size) / scale, oy / scale)
+
+
+def _outline() -> list[Any]:
+    from matplotlib import patheffects
+
+    return [patheffects.withStroke(linewidth=3.2, foreground="white")]
+
+
+def _draw_path(
+    ax: Any,
+    traj: Trajectory,
+    color: str,
+    *,
+    upto: int | None = None,
+    label: str | None = None,
+    peds: bool = True,
+) -> None:
+    end = traj.steps if upto is None else upto
+    xy = traj.poses[: end + 1, :2]
+    if peds and traj.peds is not None and traj.peds.shape[1]:
+        tracks = traj.peds[: end + 1]
+        for p in range(tracks.shape[1]):
+            ax.plot(tracks[:, p, 0], tracks[:, p, 1], color="#eb8c28", alpha=0.45, linewidth=1.0)
+    ax.plot(
+        xy[:, 0],
+        xy[:, 1],
+        color=color,
+        linewidth=2.0,
+        label=label,
+        path_effects=_outline(),
+        solid_capstyle="round",
+    )
+    ax.plot(xy[0, 0], xy[0, 1], marker="o", color=color, markersize=6, markeredgecolor="white")
+    if upto is None or upto >= traj.steps:
+        marker, mcolor = _OUTCOME_MARKERS.get(traj.outcome, ("D", "#636363"))
+        ax.plot(
+            xy[-1, 0],
+            xy[-1, 1],
+            marker=marker,
+            color=mcolor,
+            markersize=12,
+            markeredgecolor="white",
+            linestyle="none",
+        )
+
+
+def _background(ax: Any, traj: Trajectory, step: int = 0) -> None:
+    frame = traj.frames.get(step)
+    if frame is None:  # no frame: draw the room outline and the goal only
+        ax.add_patch(_rect(traj.room))
+        ax.plot(*traj.goal, marker="o", color="#28aa46", markersize=10)
+        ax.set_xlim(0, traj.room[0])
+        ax.set_ylim(0, traj.room[1])
+        return
+    extent = frame_extent(traj.room, frame.shape[0])
+    ax.imshow(frame, extent=extent, origin="upper", interpolation="antialiased")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+
+
+def _rect(room: tuple[float, float]) -> Any:
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((0, 0), room[0], room[1], fill=False, edgecolor="#3c3c3c", linewidth=2)
+
+
+def _duration(traj: Trajectory, step: int) -> str:
+    return f"{step * traj.dt:.1f} s" if traj.dt is not None else f"{step} steps"
+
+
+def _time(traj: Trajectory, step: int) -> str:
+    return f"t = {_duration(traj, step)}"
+
+
+def plot_trajectory(
+    traj: Trajectory,
+    path: str | os.PathLike[str],
+    *,
+    title: str | None = None,
+    color: str | None = None,
+) -> Path:
+    """Draw one episode: the world at the reset (the env's own frame) with the robot's path, the
+    pedestrians' tracks (orange), start (dot) and end (star: goal, cross: collision, square:
+    timeout); below, the frames rendered during the episode with the path so far."""
+    fig = _new_figure(8.0, 10.2)
+    strip = sorted(traj.frames)
+    grid = fig.add_gridspec(2, max(1, len(strip)), height_ratios=[3.2, 1.0])
+    ax = fig.add_subplot(grid[0, :])
+    color = color or _color(traj.policy, 0)
+    _background(ax, traj, 0)
+    _draw_path(ax, traj, color)
+    ax.set_title(title or _trajectory_title(traj), fontsize=11)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    for k, step in enumerate(strip):
+        sub = fig.add_subplot(grid[1, k])
+        _background(sub, traj, step)
+        _draw_path(sub, traj, color, upto=step, peds=False)
+        sub.set_title(_time(traj, step), fontsize=9)
+        sub.set_xticks([])
+        sub.set_yticks([])
+    return _save(fig, path)
+
+
+def _trajectory_title(traj: Trajectory) -> str:
+    where = f"{traj.scenario}, seed {traj.seed}" if traj.scenario else f"seed {traj.seed}"
+    return (
+        f"{traj.policy}: {traj.outcome} after {_duration(traj, traj.steps)} "
+        f"(reward {traj.total_reward:.2f}) — {where}"
+    )
+
+
+def plot_trajectories(
+    trajectories: Mapping[str, Trajectory],
+    path: str | os.PathLike[str],
+    *,
+    title: str | None = None,
+) -> Path:
+    """Draw several policies' episodes of the same seed over one background (the world at the
+    reset, from the first trajectory's frame), one colour per policy."""
+    if not trajectories:
+        raise ReportError("plot_trajectories needs at least one trajectory")
+    first = next(iter(trajectories.values()))
+    fig = _new_figure(7.5, 7.5)
+    ax = fig.add_subplot(1, 1, 1)
+    _background(ax, first, 0)
+    for k, (name, traj) in enumerate(trajectories.items()):
+        label = f"{name}: {traj.outcome}, {_duration(traj, traj.steps)}"
+        _draw_path(ax, traj, _color(name, k), label=label, peds=k == 0)
+    ax.legend(fontsize=9, loc="best", framealpha=0.85)
+    where = f"{first.scenario}, seed {first.seed}" if first.scenario else f"seed {first.seed}"
+    ax.set_title(title or f"Same start, same seed: {where}", fontsize=11)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return _save(fig, path)

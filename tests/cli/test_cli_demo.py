@@ -1,0 +1,181 @@
+"""``msviper demo`` and ``msviper experiment table1`` from the command line, with a tiny PPO."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from msviper_gym.cli import build_parser, main
+
+TINY_TABLE1 = [
+    "--seeds",
+    "0,1",
+    "--scenarios",
+    "empty,crowd",
+    "--n-iter",
+    "1",
+    "--trajectories",
+    "2",
+    "--sample-size",
+    "200",
+    "--eval-episodes",
+    "2",
+    "--test-episodes",
+    "2",
+    "--length",
+    "30",
+    "--max-steps",
+    "30",
+]
+
+
+@pytest.fixture(scope="module")
+def expert_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A PPO trained for a few hundred steps on the Indoor env: an expert file, not a good one."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    import msviper_gym  # noqa: F401  (registers the env)
+
+    env = gym.make("MSViper/Indoor-v0", scenario="empty")
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=128,
+        batch_size=64,
+        n_epochs=1,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [16]},
+    )
+    model.learn(256)
+    path = tmp_path_factory.mktemp("expert") / "ppo.zip"
+    model.save(path)
+    env.close()
+    return path
+
+
+def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("msviper: error: ")
+    return err
+
+
+def test_quick_demo_writes_the_report_and_prints_where(expert_zip, tmp_path, capsys) -> None:
+    out = tmp_path / "report"
+    assert main(["demo", "--quick", "--expert", str(expert_zip), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "distil MSVIPER" in printed and "ETA" in printed  # the progress display
+    assert printed.rstrip().splitlines()[-1] == str(out / "README.md")
+    readme = (out / "README.md").read_text()
+    # the exact command, every option explicit
+    assert f"msviper demo --expert {expert_zip} --out {out} --seed 0 --quick" in readme
+    assert "| Expert NN |" in readme and "| MSVIPER |" in readme
+    for rel in (
+        "metrics.json",
+        "trees/msviper.json",
+        "trajectories/all.png",
+        "plots/learning_curves.png",
+    ):
+        assert (out / rel).is_file()
+
+
+def test_quiet_demo_prints_only_the_report_path(expert_zip, tmp_path, capsys) -> None:
+    out = tmp_path / "q"
+    assert (
+        main(
+            [
+                "demo",
+                "--quick",
+                "--quiet",
+                "--seed",
+                "2",
+                "--expert",
+                str(expert_zip),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert capsys.readouterr().out.strip() == str(out / "README.md")
+    assert "--seed 2" in (out / "README.md").read_text()
+
+
+def test_a_missing_expert_is_one_line(tmp_path, capsys) -> None:
+    missing = tmp_path / "none.zip"
+    assert main(["demo", "--expert", str(missing), "--out", str(tmp_path / "r")]) == 1
+    err = one_line_error(capsys)
+    assert f"expert file {str(missing)!r} does not exist" in err
+    assert not (tmp_path / "r").exists()  # nothing was started
+    assert main(["experiment", "table1", "--expert", str(missing)]) == 1
+    assert "does not exist" in one_line_error(capsys)
+
+
+def test_no_shipped_expert_says_how_to_pass_one(tmp_path, capsys, monkeypatch) -> None:
+    import msviper_gym.resources
+
+    def nothing_shipped(name: str) -> Path:
+        raise FileNotFoundError(f"no shipped expert {name!r} (looked for x/expert.zip)")
+
+    monkeypatch.setattr(msviper_gym.resources, "expert_path", nothing_shipped)
+    assert main(["demo", "--quick", "--out", str(tmp_path / "r")]) == 1
+    err = one_line_error(capsys)
+    assert "no shipped expert 'indoor'" in err and "pass --expert ZIP" in err
+
+
+def test_a_used_output_folder_is_refused(expert_zip, tmp_path, capsys) -> None:
+    (tmp_path / "old.txt").write_text("a previous report")
+    assert main(["demo", "--quick", "--expert", str(expert_zip), "--out", str(tmp_path)]) == 1
+    assert "exists and is not empty" in one_line_error(capsys)
+
+
+def test_option_errors(capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["experiment", "table1", "--seeds", "a,b"])
+    assert info.value.code == 2 and "expected an integer >= 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["demo", "--seed", "-1"])
+    assert info.value.code == 2
+    capsys.readouterr()
+    assert main(["experiment", "table1", "--viper-iter", "3"]) == 1
+    assert "--viper-iter needs --with-viper" in one_line_error(capsys)
+    with pytest.raises(SystemExit) as info:
+        main(["experiment"])
+    assert info.value.code == 2
+
+
+def test_both_commands_are_registered_once() -> None:
+    parser = build_parser()
+    args = parser.parse_args(["experiment", "table1"])
+    assert (args.n_iter, args.trajectories, args.sample_size, args.eval_episodes) == (
+        10,
+        10,
+        30_000,
+        20,
+    )  # the paper's settings by default
+    assert args.seeds == (0, 1, 2) and not args.with_viper
+    assert parser.parse_args(["demo"]).seed == 0
+
+
+@pytest.mark.slow
+def test_table1_from_the_command_line(expert_zip, tmp_path, capsys) -> None:
+    out = tmp_path / "t1"
+    argv = [
+        "experiment",
+        "table1",
+        "--expert",
+        str(expert_zip),
+        "--out",
+        str(out),
+        *TINY_TABLE1,
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    assert capsys.readouterr().out.strip() == str(out / "README.md")
+    readme = (out / "README.md").read_text()
+    assert "msviper experiment table1 --expert" in readme and "--seeds 0,1" in readme
+    assert "## What the numbers show" in readme
+    assert (out / "size_vs_samples.png").is_file() and (out / "results.json").is_file()

@@ -1,0 +1,279 @@
+"""``msviper_gym.demo`` end to end on the quick budget with a hand-written expert."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from msviper_gym.demo import (
+    PIPELINE,
+    QUICK_BUDGET,
+    TEST_SEED_BASE,
+    DemoConfig,
+    DemoError,
+    DemoRun,
+    PolicyEntry,
+    Step,
+    held_out_seeds,
+    run_demo,
+    used_seeds,
+)
+from msviper_gym.errors import MsviperError
+from msviper_gym.experts import as_expert
+from msviper_gym.report import ReportError
+from msviper_gym.tree import DecisionTree
+
+GOAL_ANGLE = 211  # feature index of the goal angle in the 213-feature observation
+TABLE_HEADER = [
+    "policy",
+    "reward/ts (test)",
+    "nodes",
+    "depth",
+    "episode time (s)",
+    "success",
+    "collision",
+    "timeout",
+]
+
+
+def steer(obs: np.ndarray) -> np.ndarray:
+    """A batched goal-seeking expert: turn toward the goal, else drive forward."""
+    angle = obs[:, GOAL_ANGLE]
+    return np.where(angle > 0.3, 4, np.where(angle < -0.3, 0, 2))
+
+
+def tables(text: str) -> list[tuple[list[str], list[list[str]]]]:
+    """Every Markdown table of ``text`` as (header, rows)."""
+    out, block = [], []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            block.append([c.strip() for c in line.strip().strip("|").split(" | ")])
+        elif block:
+            out.append((block[0], block[2:]))
+            block = []
+    return out
+
+
+def number(cell: str) -> float | None:
+    if cell == "n/a":
+        return None
+    return float(cell.rstrip("%"))
+
+
+def assert_png(path: Path) -> None:
+    assert path.is_file() and path.stat().st_size > 5_000, path
+    with Image.open(path) as img:
+        img.verify()
+    with Image.open(path) as img:
+        assert img.format == "PNG" and min(img.size) >= 300
+        colours = img.convert("RGB").getcolors(maxcolors=1 << 20)
+        assert colours is None or len(colours) > 10
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> DemoRun:
+    out = tmp_path_factory.mktemp("demo") / "report"
+    config = DemoConfig.quick_budget(out=str(out), seed=3)
+    return run_demo(config, expert=as_expert(steer), command="msviper demo --quick", verbose=False)
+
+
+# ---------------------------------------------------------------------------- the report
+def test_every_artefact_is_written(run: DemoRun) -> None:
+    out = run.out
+    expected = [
+        "README.md",
+        "metrics.json",
+        "episodes.json",
+        "plots/learning_curves.png",
+        "plots/learning_curves.csv",
+        "trajectories/all.png",
+        "trajectories/trajectories.json",
+    ]
+    for name in ("expert", "ssviper", "msviper"):
+        expected.append(f"trajectories/{name}.png")
+    for name in ("ssviper", "msviper"):
+        expected += [f"trees/{name}.txt", f"trees/{name}.dot", f"trees/{name}.json"]
+    for rel in expected:
+        assert (out / rel).is_file(), rel
+    assert sorted(run.files.values()) == sorted(expected)
+    readme = (out / "README.md").read_text()
+    for rel in expected[1:]:
+        assert f"({rel})" in readme, rel  # the report links every file
+
+
+def test_the_results_table_parses_and_matches_the_run(run: DemoRun) -> None:
+    readme = (run.out / "README.md").read_text()
+    header, rows = tables(readme)[0]
+    assert header == TABLE_HEADER
+    assert [r[0] for r in rows] == ["Expert NN", "SSVIPER", "MSVIPER"]
+    for row, name in zip(rows, ("expert", "ssviper", "msviper"), strict=True):
+        summary = run.summary(name)
+        assert number(row[1]) == pytest.approx(summary["reward_per_timestep"], abs=5e-4)
+        assert number(row[4]) == pytest.approx(summary["mean_episode_time"], abs=5e-3)
+        assert number(row[5]) == pytest.approx(100 * summary["success_rate"], abs=0.05)
+        tree = run.policies[name].tree
+        if tree is None:
+            assert row[2] == row[3] == "n/a"
+        else:
+            assert number(row[2]) == tree.node_count and number(row[3]) == tree.depth
+    # the every-stage table has one column per curriculum stage
+    stage_header, stage_rows = next(
+        t for t in tables(readme) if t[0][1:] == [f"`{s}`" for s in run.scenarios]
+    )
+    assert run.scenarios == ["empty", "static", "pedestrians", "crowd"]
+    assert len(stage_rows) == 3 and stage_header[0] == "policy"
+    assert "paper's Table I" in readme and "2651" in readme
+    # a computed comparison of the two trees, whichever way it goes
+    ss, ms = run.policies["ssviper"].tree.node_count, run.policies["msviper"].tree.node_count
+    expected = (
+        "fewer nodes than SSVIPER's"
+        if ms < ss
+        else "more nodes than SSVIPER's"
+        if ms > ss
+        else "trees have the same size"
+    )
+    assert expected in readme
+    assert "msviper demo --quick" in readme and "**Quick budget**" in readme
+
+
+def test_metrics_json_is_strict_and_complete(run: DemoRun) -> None:
+    def no_constants(name: str) -> None:
+        raise AssertionError(f"non-strict JSON constant {name}")
+
+    metrics = json.loads((run.out / "metrics.json").read_text(), parse_constant=no_constants)
+    assert metrics["config"]["seed"] == 3 and metrics["config"]["quick"] is True
+    assert metrics["config"]["n_iter"] == QUICK_BUDGET["n_iter"]
+    assert metrics["scenarios"] == run.scenarios and metrics["final_stage"] == "crowd"
+    assert set(metrics["policies"]) == {"expert", "ssviper", "msviper"}
+    for name in ("ssviper", "msviper"):
+        history = metrics["distillation"][name]["history"]
+        assert len(history) == (1 if name == "ssviper" else 4)
+        assert all("eval_trials" not in row for row in history)
+        assert metrics["policies"][name]["nodes"] == run.policies[name].tree.node_count
+        assert set(metrics["policies"][name]["test"]) == set(run.scenarios)
+    assert metrics["seeds"]["test_seeds"] == [TEST_SEED_BASE + 3000, TEST_SEED_BASE + 3001]
+    assert metrics["seeds"]["test_disjoint_from_training_and_selection"] is True
+    assert set(metrics["step_times"]) == {step.name for step in PIPELINE}
+    assert metrics["wall_time"] > 0
+    episodes = json.loads((run.out / "episodes.json").read_text())
+    crowd = episodes["msviper"]["crowd"]["episodes"]
+    assert [e["seed"] for e in crowd] == list(held_out_seeds(3, 2))
+
+
+def test_test_seeds_differ_from_every_training_and_selection_seed(run: DemoRun) -> None:
+    train, select = used_seeds(run.distillers)
+    assert train and select
+    test = set(held_out_seeds(3, QUICK_BUDGET["n_test_episodes"]))
+    assert not test & train and not test & select
+    # the histories really are where the seeds come from
+    for d in run.distillers.values():
+        for row in d.history_:
+            assert row["rollout_seed"] in train
+            assert {t["seed"] for t in row["eval_trials"]} <= select
+
+
+def test_pictures_are_real_images(run: DemoRun) -> None:
+    for rel in run.files.values():
+        if rel.endswith(".png"):
+            assert_png(run.out / rel)
+
+
+def test_tree_files_load_and_predict_like_the_distilled_trees(run: DemoRun) -> None:
+    rng = np.random.default_rng(0)
+    for name in ("ssviper", "msviper"):
+        tree = run.policies[name].tree
+        loaded = DecisionTree.load(run.out / "trees" / f"{name}.json")
+        X = rng.random((64, tree.n_features)).astype(np.float32)
+        X[:, GOAL_ANGLE] = rng.uniform(-np.pi, np.pi, 64)
+        np.testing.assert_array_equal(loaded.predict(X), tree.predict(X))
+        assert loaded.node_count == tree.node_count
+        text = (run.out / "trees" / f"{name}.txt").read_text()
+        assert text.startswith("|--- ")
+        assert (run.out / "trees" / f"{name}.dot").read_text().startswith("digraph")
+
+
+def test_trajectories_start_from_the_same_state(run: DemoRun) -> None:
+    starts = [t.poses[0] for t in run.trajectories.values()]
+    assert len(starts) == 3
+    for start in starts[1:]:
+        np.testing.assert_array_equal(start, starts[0])
+    # the trajectory is test episode 0 of the final stage, replayed with rendering
+    for name, traj in run.trajectories.items():
+        episode = run.evaluations[name][run.final_stage].episodes[0]
+        assert episode["seed"] == traj.seed
+        assert episode["length"] == traj.steps
+        assert episode["reward"] == pytest.approx(traj.total_reward)
+    data = json.loads((run.out / "trajectories" / "trajectories.json").read_text())
+    for name, traj in run.trajectories.items():
+        assert data[name]["seed"] == run.config.test_seed
+        assert len(data[name]["path"]) == traj.steps + 1
+
+
+# ---------------------------------------------------------------------------- the pipeline
+def test_the_pipeline_is_a_list_of_named_steps() -> None:
+    names = [step.name for step in PIPELINE]
+    assert names == [
+        "load expert",
+        "distil SSVIPER",
+        "distil MSVIPER",
+        "evaluate",
+        "render trajectories",
+        "write report",
+    ]
+    assert all(callable(step.run) and step.cost(DemoConfig(), 4) > 0 for step in PIPELINE)
+
+
+def test_a_step_added_to_the_pipeline_gets_its_policy_tested_and_reported(tmp_path) -> None:
+    def copy_msviper(run: DemoRun) -> None:
+        tree = run.policies["msviper"].tree.copy()
+        run.policies["copy"] = PolicyEntry("copy", "MSVIPER copy", tree, tree=tree, source="a copy")
+
+    k = [s.name for s in PIPELINE].index("evaluate")
+    pipeline = [*PIPELINE[:k], Step("copy", copy_msviper, lambda c, n: 1.0), *PIPELINE[k:]]
+    config = DemoConfig.quick_budget(
+        out=str(tmp_path / "r"), scenarios=("empty", "crowd"), test_stages="final"
+    )
+    run = run_demo(config, expert=as_expert(steer), verbose=False, pipeline=pipeline)
+    readme = (run.out / "README.md").read_text()
+    _, rows = tables(readme)[0]
+    assert [r[0] for r in rows] == ["Expert NN", "SSVIPER", "MSVIPER", "MSVIPER copy"]
+    assert rows[3][1:] == rows[2][1:]  # the copy acts exactly like the tree it copies
+    assert (run.out / "trajectories" / "copy.png").is_file()
+    assert (run.out / "trees" / "copy.json").is_file()
+    assert "## Every stage" not in readme  # test_stages="final"
+    assert run.step_times.keys() == {s.name for s in pipeline}
+
+
+# ---------------------------------------------------------------------------- errors
+def test_bad_settings_fail_before_any_work(tmp_path: Path) -> None:
+    with pytest.raises(DemoError, match="does not exist") as info:
+        run_demo(
+            DemoConfig(expert=str(tmp_path / "none.zip"), out=str(tmp_path / "a")), verbose=False
+        )
+    assert isinstance(info.value, MsviperError) and isinstance(info.value, ValueError)
+    assert not (tmp_path / "a").exists()
+    with pytest.raises(DemoError, match="n_iter must be a positive integer"):
+        DemoConfig(n_iter=0).validate()
+    with pytest.raises(DemoError, match="Did you mean 'final'"):
+        DemoConfig(test_stages="finl").validate()
+    with pytest.raises(DemoError, match="too large"):
+        DemoConfig(seed=10**6).validate()
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "x").write_text("x")
+    with pytest.raises(ReportError, match="not empty"):
+        run_demo(DemoConfig.quick_budget(out=str(full)), expert=as_expert(steer), verbose=False)
+
+
+def test_held_out_seeds_sit_between_the_training_and_selection_ranges() -> None:
+    seeds = held_out_seeds(0, 50)
+    assert seeds.start == 3 * 2**29 and len(seeds) == 50
+    assert seeds.start > 2**30 + 1000 and seeds.stop < 2**31
+    assert held_out_seeds(2, 5).start == seeds.start + 2000
+    with pytest.raises(DemoError):
+        held_out_seeds(0, 1001)
+    assert DemoConfig(seed=4).test_seed == held_out_seeds(4, 1)[0]
