@@ -200,6 +200,14 @@ TABLE1_OPTIONS: list[_Option] = [
         None,
         "S",
     ),
+    _Option(
+        "--max-depth",
+        "max_depth",
+        "CART depth cap of every tree (default: none, grown to purity as in Algorithm 1)",
+        _positive,
+        None,
+        "D",
+    ),
     _QUIET,
 ]
 
@@ -244,6 +252,7 @@ def _run_table1(args: argparse.Namespace) -> int:
         viper_iter=args.viper_iter,
         trajectory_length=args.length,
         max_steps=args.max_steps,
+        max_depth=args.max_depth,
     )
     command = _command(["experiment", "table1"], TABLE1_OPTIONS, args)
     result = run_table1(config, command=command, verbose=not args.quiet)

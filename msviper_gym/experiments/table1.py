@@ -98,6 +98,9 @@ class Table1Config:
         Also run VIPER, for ``viper_iter`` iterations (``None``: N × |E|).
     trajectory_length, max_steps:
         l_t and the step cap of selection and test episodes (``None``: the env's limits).
+    max_depth:
+        CART depth cap of every distilled tree (``None``: grown to purity, as Algorithm 1
+        states no cap); a sensitivity setting, reported with the results.
     """
 
     expert: str | None = None
@@ -114,6 +117,7 @@ class Table1Config:
     viper_iter: int | None = None
     trajectory_length: int | None = None
     max_steps: int | None = None
+    max_depth: int | None = None
 
     def validate(self) -> None:
         """Raise :class:`Table1Error` for a setting out of range."""
@@ -134,7 +138,7 @@ class Table1Config:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise Table1Error(f"{name} must be a positive integer, got {value!r}")
-        for name in ("viper_iter", "trajectory_length", "max_steps"):
+        for name in ("viper_iter", "trajectory_length", "max_steps", "max_depth"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or value < 1):
                 raise Table1Error(f"{name} must be a positive integer or None, got {value!r}")
@@ -391,6 +395,7 @@ def _distiller(
         n_eval_episodes=config.n_eval_episodes,
         trajectory_length=config.trajectory_length,
         eval_max_steps=config.max_steps,
+        max_depth=config.max_depth,
         seed=seed,
         verbose=1 if verbose else 0,
     )
