@@ -261,6 +261,27 @@ def _run_table1(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_table2(args: argparse.Namespace) -> int:
+    from msviper_gym.experiments.table2 import config_from_args, run_table2
+
+    skip = {"func", "debug", "command", "experiment"}
+    words = []
+    for key, value in vars(args).items():
+        if key in skip or value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            words.append(flag)
+        else:
+            text = ",".join(map(str, value)) if isinstance(value, (list, tuple)) else str(value)
+            words += [flag, text]
+    command = shlex.join(["msviper", "experiment", "table2", *words])
+    result = run_table2(config_from_args(args), command=command, verbose=not args.quiet)
+    if args.quiet:
+        print(result.out / "README.md")
+    return 0
+
+
 def register(subparsers: Any) -> None:
     """Add ``demo`` and ``experiment`` to the ``msviper`` parser, each once however often this
     is called (the CLI's command table lists both commands with this module)."""
@@ -280,7 +301,7 @@ def register(subparsers: Any) -> None:
     if "experiment" not in subparsers.choices:
         experiment = subparsers.add_parser(
             "experiment",
-            help="reproduce a result of the paper (table1)",
+            help="reproduce a result of the paper (table1, table2)",
             description="Run one of the paper's experiments and write its report directory.",
         )
         inner = experiment.add_subparsers(dest="experiment", metavar="NAME", required=True)
@@ -296,3 +317,17 @@ def register(subparsers: Any) -> None:
         for option in TABLE1_OPTIONS:
             option.add_to(table1)
         table1.set_defaults(func=_run_table1)
+        from msviper_gym.experiments.table2 import build_parser as table2_parser
+
+        table2 = inner.add_parser(
+            "table2",
+            parents=[table2_parser()],
+            add_help=False,
+            help="Table II: freezing and oscillation fixed in distilled trees, before/after",
+            description=(
+                "Table II on trees MSVIPER distils from the expert: freezing (blockade) and "
+                "oscillation (doorway) before and after the fix on held-out seeds, with n_s, "
+                "N1, N2, N+, e_O, e_R and success/collision."
+            ),
+        )
+        table2.set_defaults(func=_run_table2)

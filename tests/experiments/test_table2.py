@@ -1,0 +1,199 @@
+"""Table II: option choice, seed ranges, anatomy of frozen episodes, and a tiny real run."""
+
+from __future__ import annotations
+
+import gzip
+import json
+
+import numpy as np
+import pytest
+
+from msviper_gym.actions import EXPANDED_ACTIONS
+from msviper_gym.experiments.table2 import (
+    DETECTION_SEED_BASE,
+    HELDOUT_SEED_BASE,
+    PAPER_TABLE2,
+    ROWS,
+    Table2Config,
+    Table2Error,
+    build_parser,
+    config_from_args,
+    detection_seeds,
+    freeze_anatomy,
+    freezing_grid,
+    heldout_seeds,
+    main,
+    oscillation_grid,
+    run_table2,
+    select_candidate,
+    summarize_values,
+)
+from msviper_gym.experts import as_expert
+from msviper_gym.metrics import efficiency
+from msviper_gym.plugins import check_options, get_detector, get_modifier
+from msviper_gym.rollouts import Episode
+from msviper_gym.tree import DecisionTree
+
+GOAL_ANGLE = 211  # feature index of the goal angle in the 213-feature observation
+
+
+def spin_or_steer(obs: np.ndarray) -> np.ndarray:
+    """A batched test expert: spin on the spot when the goal is far to a side, else steer."""
+    angle = obs[:, GOAL_ANGLE]
+    steer = np.where(angle > 0.3, 4, np.where(angle < -0.3, 0, 2))
+    return np.where(angle > 1.2, 5, np.where(angle < -1.2, 1, steer))
+
+
+def cand(target: float, n_plus: int, success: float = 0.5, final: float = 0.5) -> dict:
+    return {"target": target, "n_plus": n_plus, "success": success, "final_success": final}
+
+
+# ---------------------------------------------------------------------------- choice
+def test_select_candidate_keeps_success_then_takes_the_lowest_target() -> None:
+    base = {"success": 0.5, "final_success": 0.5}
+    cands = [
+        cand(0.0, 5, success=0.40),  # lowest target, but loses 10 points
+        cand(0.1, 9),
+        cand(0.1, 3),  # same target, fewer N+
+        cand(0.3, 1, final=0.49),  # loses 1 point in the final stage: allowed
+        cand(0.0, 0),  # changes nothing
+    ]
+    assert select_candidate(cands, base, 0.02) == (2, True)
+    assert select_candidate(cands, base, 0.2) == (0, True)
+
+
+def test_select_candidate_without_a_feasible_one_says_so() -> None:
+    base = {"success": 0.9, "final_success": 0.9}
+    cands = [cand(0.2, 4, success=0.5), cand(0.1, 4, final=0.1)]
+    assert select_candidate(cands, base, 0.02) == (1, False)
+    assert select_candidate([cand(0.0, 0)], base, 0.02) == (None, False)
+
+
+def test_the_grids_use_only_documented_options() -> None:
+    grid = freezing_grid(EXPANDED_ACTIONS)
+    assert len(grid) == 18
+    det, mod = get_detector("freezing"), get_modifier("freezing")
+    for c in grid:
+        check_options(c["options"], det, mod)  # raises on an undeclared option
+    zero_linear = [c["options"]["stop_actions"] for c in grid if "stop_actions" in c["options"]]
+    assert zero_linear and all(s == [1, 3, 5, 7, 8] for s in zero_linear)
+    turns = {(c["options"].get("right_action"), c["options"].get("left_action")) for c in grid}
+    assert turns == {(None, None), (11, 12), (13, 14)}
+    osc = oscillation_grid([50, 100])
+    det, mod = get_detector("oscillation"), get_modifier("oscillation")
+    for c in osc:
+        check_options(c["options"], det, mod)
+    assert len(osc) == 8 and {c["n_episodes"] for c in osc} == {50, 100}
+
+
+def test_seed_ranges_are_disjoint_and_between_the_distillers_streams() -> None:
+    sets = [set(detection_seeds(s, 10_000)) for s in range(3)]
+    sets += [set(heldout_seeds(s, 10_000)) for s in range(3)]
+    assert sum(len(s) for s in sets) == len(set().union(*sets))
+    assert DETECTION_SEED_BASE > 2**30 + 1000 and HELDOUT_SEED_BASE + 3 * 10_000 < 2**31
+
+
+def test_paper_rows_satisfy_the_efficiency_formulas() -> None:
+    for p in PAPER_TABLE2.values():
+        e_o, e_r = efficiency(p["M1"], p["M2"], p["N+"], p["N1"])
+        assert e_o == pytest.approx(p["e_O"], abs=5e-4)
+        assert e_r == pytest.approx(p["e_R"], rel=2e-3)
+
+
+def test_summarize_values_ignores_missing() -> None:
+    s = summarize_values([1.0, None, 3.0])
+    assert s["mean"] == 2.0 and s["std"] == pytest.approx(np.sqrt(2)) and s["n"] == 2
+    assert summarize_values([None])["mean"] is None
+    assert summarize_values([0.5])["std"] == 0.0
+
+
+# ---------------------------------------------------------------------------- anatomy
+def _episode(actions: list[int], *, timeout: bool, success: bool = False) -> Episode:
+    n = len(actions)
+    return Episode(index=0, seed=0, obs=None, actions=np.asarray(actions, dtype=np.int64),
+                   rewards=np.zeros(n), terminated=success, truncated=timeout, cut=False,
+                   success=success, collision=False, timeout=timeout)
+
+
+def test_freeze_anatomy_tells_a_dither_from_a_stop() -> None:
+    dither = _episode([2] * 20 + [1, 5] * 60, timeout=True)
+    stopped = _episode([2] * 20 + [3] * 120, timeout=True)
+    arrived = _episode([2] * 50, timeout=False, success=True)
+    a = freeze_anatomy([dither, stopped, arrived], EXPANDED_ACTIONS)
+    assert a["n_episodes"] == 3 and a["n_frozen"] == 2 and a["n_dithering"] == 1
+    assert a["stop_share"] == pytest.approx(0.5)
+    assert a["zero_linear_share"] == pytest.approx(1.0)
+    assert a["oscillating_share"] == 0.0  # a period-2 dither is no 5-action reversal
+
+
+# ---------------------------------------------------------------------------- settings
+def test_bad_settings_are_refused() -> None:
+    with pytest.raises(Table2Error, match="distinct seeds"):
+        Table2Config(seeds=(0, 0)).validate()
+    with pytest.raises(Table2Error, match="unknown row"):
+        Table2Config(rows=("freezin",)).validate()
+    with pytest.raises(Table2Error, match="oscillation_detection_episodes"):
+        Table2Config(n_detection_episodes=10, oscillation_detection_episodes=(20,)).validate()
+    with pytest.raises(Table2Error, match="n_test_episodes"):
+        Table2Config(n_test_episodes=0).validate()
+
+
+def test_the_command_line_builds_the_config(tmp_path) -> None:
+    args = build_parser().parse_args(
+        ["--seeds", "3,4", "--rows", "oscillation", "--oscillation-ne", "5,10",
+         "--out", str(tmp_path)]
+    )
+    config = config_from_args(args)
+    assert config.seeds == (3, 4) and config.rows == ("oscillation",)
+    assert config.oscillation_detection_episodes == (5, 10)
+    assert main(["--expert", str(tmp_path / "missing.zip"), "--out", str(tmp_path / "o")]) == 2
+
+
+# ---------------------------------------------------------------------------- a real run
+@pytest.mark.slow
+def test_a_tiny_run_writes_the_report(tmp_path) -> None:
+    config = Table2Config(
+        out=str(tmp_path / "t2"),
+        seeds=(0,),
+        rows=("freezing", "oscillation"),
+        n_iter=1,
+        n_trajectories=2,
+        n_eval_episodes=2,
+        n_detection_episodes=4,
+        oscillation_detection_episodes=(2, 4),
+        n_test_episodes=4,
+        n_side_episodes=2,
+        n_expert_episodes=2,
+    )
+    result = run_table2(config, expert=as_expert(spin_or_steer), command="table2 ...",
+                        verbose=False)
+    out = result.out
+    data = json.loads((out / "results.json").read_text())
+    assert data["command"] == "table2 ..."
+    assert set(data["per_seed"]) == {"freezing", "oscillation"}
+    assert set(data["expert"]["per_scenario"]) >= {"crowd", "blockade", "doorway"}
+    for row in ("freezing", "oscillation"):
+        entry = data["per_seed"][row]["0"]
+        assert entry["scenarios"] == ROWS[row].scenarios(result.curriculum)
+        assert len(entry["candidates"]) == (18 if row == "freezing" else 8)
+        det = set(range(entry["detection_seeds"][0], entry["detection_seeds"][1] + 1))
+        held = set(range(entry["heldout_seeds"][0], entry["heldout_seeds"][1] + 1))
+        assert det and held and not det & held
+        fix = entry["fix"]
+        if fix is None:
+            continue
+        assert fix["N+"] == len(fix["nodes_changed"]) + len(fix["nodes_added"]) > 0
+        assert fix["before"]["n_episodes"] == fix["after"]["n_episodes"] == 4
+        with gzip.open(out / "trees" / f"{row}-seed0-fixed.dot.gz", "rt") as fh:
+            dot = fh.read()
+        assert dot.startswith("digraph") and "penwidth" in dot
+        with gzip.open(out / "trees" / f"{row}-seed0-fixed.json.gz", "rt") as fh:
+            tree = DecisionTree.from_dict(json.load(fh))
+        assert tree.n_nodes == fix["N2"]
+        assert (out / "trees" / f"{row}-seed0-original.json.gz").is_file()
+    # the spinning expert makes zero-linear leaves, so the freezing grid changes something
+    assert any(c["n_plus"] > 0 for c in data["per_seed"]["freezing"]["0"]["candidates"])
+    readme = (out / "README.md").read_text()
+    assert "table2 ..." in readme and "## Table II" in readme and "paper" in readme
+    with pytest.raises(Table2Error, match="not empty"):
+        run_table2(config, expert=as_expert(spin_or_steer), verbose=False)
