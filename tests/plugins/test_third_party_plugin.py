@@ -15,7 +15,6 @@ from msviper_gym.plugins import DetectionContext, PluginUnavailableError
 from msviper_gym.testing import build_tree, check_detector, check_modifier
 
 
-
 def test_installed_as_its_own_distribution() -> None:
     """`make test` installs the plugin like a user would; without it the rest cannot run."""
     try:
