@@ -18,14 +18,15 @@ The pipeline
     load expert          the expert .zip (default: the shipped Indoor expert), its manifest
     distil SSVIPER       N iterations on the final curriculum stage only
     distil MSVIPER       N iterations on every curriculum stage in order (Algorithm 1)
+    detect and fix       the freezing detector and modifier on the MSVIPER tree, measured
+                         before/after in the ``blockade`` stage, drawn on the same seed
     evaluate             every policy in run.policies on held-out seeds, every test stage
     render trajectories  every policy in run.policies on the same test seed, final stage
     write report         README.md, metrics.json, episodes.json, plots/, trajectories/, trees/
 
-The steps after the distillations work on whatever ``run.policies`` holds. A later "detect and
-fix" step therefore goes in as one line between ``distil MSVIPER`` and ``evaluate``: it edits a
-copy of ``run.policies["msviper"].tree`` and adds the result to ``run.policies``; the edited tree
-is then tested, drawn and reported like the others with no other change.
+The steps after the distillations work on whatever ``run.policies`` holds: ``detect and fix``
+edits a copy of ``run.policies["msviper"].tree`` and adds the result to ``run.policies``, so the
+edited tree is then tested, drawn and reported like the others.
 
 Seeds (all from ``--seed``, all written to the report)
 ------------------------------------------------------
@@ -98,6 +99,7 @@ QUICK_BUDGET: dict[str, Any] = {
     "sample_size": 400,
     "n_eval_episodes": 2,
     "n_test_episodes": 2,
+    "n_fix_episodes": 2,
     "trajectory_length": 60,
     "max_steps": 60,
     "render_size": 240,
@@ -109,7 +111,26 @@ _TEST_SEED_STRIDE = 1000
 TEST_STAGES = ("all", "final")
 
 #: Display names of the policies the demo makes.
-LABELS = {"expert": "Expert NN", "ssviper": "SSVIPER", "msviper": "MSVIPER"}
+LABELS = {
+    "expert": "Expert NN",
+    "ssviper": "SSVIPER",
+    "msviper": "MSVIPER",
+    "msviper_fixed": "MSVIPER, freezing fixed",
+}
+
+#: The freezing fix of the demo (detector and modifier options). Table II (reports/table2)
+#: found that our trees freeze by dithering between left and right turns on the spot rather
+#: than by stopping, so every zero-linear action counts as stopping, a cell counts as moving only
+#: when its box forbids a constant history (``rule="forced"``), and the replacement turns also
+#: move forward (slow+right 11, slow+left 12) — a pure rotation cannot break a rotation dither.
+FIX_OPTIONS: dict[str, Any] = {
+    "stop_actions": [1, 3, 5, 7, 8],
+    "rule": "forced",
+    "right_action": 11,
+    "left_action": 12,
+}
+#: Fix-stage seeds: a block of their own after the test seeds of the same ``--seed``.
+_FIX_SEED_OFFSET = 500
 
 
 class DemoError(MsviperError, ValueError):
@@ -159,6 +180,9 @@ class DemoConfig:
         Step cap of selection, test and trajectory episodes; ``None``: the env's limit.
     render_size:
         Side in pixels of the rendered frames behind the trajectory images.
+    fix_scenario, n_fix_episodes:
+        Stage in which the MSVIPER tree's freezing is fixed and measured (``None``: no fix
+        step), and the held-out episodes measured there before and after.
     quick:
         Whether this is the ``--quick`` budget (recorded in the report).
     """
@@ -177,6 +201,8 @@ class DemoConfig:
     trajectory_length: int | None = None
     max_steps: int | None = None
     render_size: int = 480
+    fix_scenario: str | None = "blockade"
+    n_fix_episodes: int = 100
     quick: bool = False
 
     @classmethod
@@ -198,6 +224,7 @@ class DemoConfig:
             "n_eval_episodes",
             "n_test_episodes",
             "render_size",
+            "n_fix_episodes",
         ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -209,6 +236,11 @@ class DemoConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise DemoError(f"seed must be an integer >= 0, got {self.seed!r}")
         held_out_seeds(self.seed, self.n_test_episodes)
+        if self.n_test_episodes > _FIX_SEED_OFFSET or self.n_fix_episodes > _FIX_SEED_OFFSET:
+            raise DemoError(
+                f"at most {_FIX_SEED_OFFSET} test and fix episodes, got "
+                f"{self.n_test_episodes} and {self.n_fix_episodes}"
+            )
         if self.test_stages not in TEST_STAGES:
             from msviper_gym.errors import did_you_mean
 
@@ -249,6 +281,8 @@ class DemoRun:
     policies: dict[str, PolicyEntry] = field(default_factory=dict)
     evaluations: dict[str, dict[str, Any]] = field(default_factory=dict)
     trajectories: dict[str, Any] = field(default_factory=dict)
+    fix: Any = None
+    fix_trajectories: dict[str, Any] = field(default_factory=dict)
     seeds: dict[str, Any] = field(default_factory=dict)
     files: dict[str, str] = field(default_factory=dict)
     step_times: dict[str, float] = field(default_factory=dict)
@@ -353,6 +387,74 @@ def distil_ssviper(run: DemoRun) -> None:
 def distil_msviper(run: DemoRun) -> None:
     """MSVIPER: Algorithm 1 on every stage in curriculum order (N iterations each)."""
     _distil(run, "msviper")
+
+
+def detect_and_fix(run: DemoRun) -> None:
+    """Find the MSVIPER tree's freezing leaves (Algorithm 2, from boxes and the feature layout),
+    turn them (Algorithm 3, with :data:`FIX_OPTIONS`), measure freezing, success and collision
+    before and after on held-out episodes of ``fix_scenario``, and draw one episode of each tree
+    there: the first held-out episode in which the original tree froze, if any did."""
+    from msviper_gym.fixes import fix_tree
+    from msviper_gym.policy import TreePolicy
+    from msviper_gym.report import record_trajectory
+
+    c = run.config
+    if c.fix_scenario is None:
+        return
+    base = run.policies["msviper"]
+    start = c.test_seed + _FIX_SEED_OFFSET
+    report = fix_tree(
+        base.tree,
+        "freezing",
+        make_env=c.env_id,
+        scenario=c.fix_scenario,
+        n_episodes=1,  # the freezing detector reads the tree alone; no detection episodes run
+        seed=start,
+        eval_episodes=c.n_fix_episodes,
+        eval_seed=start + 1,
+        options=FIX_OPTIONS,
+    )
+    run.fix = report
+    mod = report.modification
+    run.seeds["fix_seeds"] = [start + 1, start + c.n_fix_episodes]
+    if mod.n_plus:
+        run.policies["msviper_fixed"] = PolicyEntry(
+            "msviper_fixed",
+            LABELS["msviper_fixed"],
+            TreePolicy.from_tree(report.tree, base.policy),
+            tree=report.tree,
+            source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the freezing fix",
+        )
+    # the episode to draw: the first held-out one in which the original tree froze (one more
+    # pass over the fix seeds: fix_tree reports summaries, not which episode froze)
+    from msviper_gym.evaluation import evaluate
+
+    episodes = evaluate(
+        base.tree, c.env_id, c.fix_scenario, c.n_fix_episodes, start + 1, max_steps=c.max_steps
+    ).episodes
+    frozen = [e["seed"] for e in episodes if e["freezing"]]
+    seed = frozen[0] if frozen else start + 1
+    run.seeds["fix_trajectory_seed"] = seed
+    policies = {"before": base.policy}
+    if mod.n_plus:
+        policies["after"] = run.policies["msviper_fixed"].policy
+    for key, policy in policies.items():
+        run.fix_trajectories[key] = record_trajectory(
+            policy,
+            c.env_id,
+            c.fix_scenario,
+            seed,
+            name=f"MSVIPER {key} the fix",
+            max_steps=c.max_steps,
+            render_size=c.render_size,
+        )
+    before, after = report.before or {}, report.after or {}
+    run.log(
+        f"freezing fix in {c.fix_scenario}: {len(report.findings.items)} leaves found, N+ "
+        f"{mod.n_plus} of {mod.n1}; freezing {_pct(before.get('freezing_rate'))} → "
+        f"{_pct(after.get('freezing_rate'))}, success {_pct(before.get('success_rate'))} → "
+        f"{_pct(after.get('success_rate'))}"
+    )
 
 
 def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _: None) -> None:
@@ -469,6 +571,34 @@ def write_report(run: DemoRun) -> None:
             ),
             out,
         )
+    # the freezing fix: its report, the edited tree with the edited nodes highlighted, and the
+    # same episode before and after
+    if run.fix is not None:
+        from msviper_gym.tree.export import export_graphviz
+
+        fix_dir = out / "fix"
+        files["fix report"] = _rel(
+            report.write_json(fix_dir / "freezing.json", run.fix.to_dict()), out
+        )
+        report.write_text(fix_dir / "freezing.md", run.fix.to_markdown())
+        files["fix report text"] = _rel(fix_dir / "freezing.md", out)
+        edited = run.fix.modification.diff.nodes
+        report.write_text(
+            fix_dir / "msviper_fixed.dot", export_graphviz(run.fix.tree, highlight=edited)
+        )
+        files["fix tree dot"] = _rel(fix_dir / "msviper_fixed.dot", out)
+        for key, traj in run.fix_trajectories.items():
+            files[f"fix trajectory {key}"] = _rel(
+                report.plot_trajectory(traj, fix_dir / f"{key}.png"), out
+            )
+        if len(run.fix_trajectories) == 2:
+            files["fix trajectories compared"] = _rel(
+                report.plot_trajectories(
+                    {t.policy: t for t in run.fix_trajectories.values()},
+                    fix_dir / "before_after.png",
+                ),
+                out,
+            )
     # every test episode, then every metric
     files["episodes"] = _rel(
         report.write_json(
@@ -520,8 +650,7 @@ PIPELINE: tuple[Step, ...] = (
     Step("load expert", load_expert, lambda c, n: 50.0),
     Step("distil SSVIPER", distil_ssviper, _distil_cost(final_only=True)),
     Step("distil MSVIPER", distil_msviper, _distil_cost(final_only=False)),
-    # A "detect and fix" step goes here: it adds the edited tree to run.policies, and the steps
-    # below test, draw and report it with the others.
+    Step("detect and fix", detect_and_fix, lambda c, n: 2.0 * c.n_fix_episodes),
     Step("evaluate", evaluate_policies, _evaluate_cost, reports_progress=True),
     Step("render trajectories", record_trajectories, lambda c, n: 10.0, reports_progress=True),
     Step("write report", write_report, lambda c, n: 40.0),
@@ -889,6 +1018,8 @@ def _readme(run: DemoRun) -> str:
                 )
             stage_rows.append(cells)
         lines.append(markdown_table(["policy", *[f"`{s}`" for s in run.test_stages]], stage_rows))
+    if run.fix is not None:
+        lines += _fix_section(run)
     if "plot learning curves" in run.files:
         lines += [
             "",
@@ -1028,6 +1159,68 @@ _TREE_TEXT = {
     "dot": "as Graphviz DOT (`export_graphviz`)",
     "json": "as JSON (`DecisionTree.load`)",
 }
+
+
+def _fix_section(run: DemoRun) -> list[str]:
+    """README lines of the detect-and-fix step."""
+    from msviper_gym.report import fmt, markdown_table
+
+    c, fix = run.config, run.fix
+    mod = fix.modification
+    before, after = fix.before or {}, fix.after or {}
+    lines = [
+        "",
+        f"## Detect and fix: freezing in `{c.fix_scenario}`",
+        "",
+        f"The freezing detector (Algorithm 2, from the leaves' boxes and the feature layout) found "
+        f"{len(fix.findings.items)} leaves of the MSVIPER tree; the modifier (Algorithm 3) turned "
+        f"them, editing N+ = {mod.n_plus} of N1 = {mod.n1} nodes (N2 = {mod.n2}), without "
+        f"retraining. Options: `{fix.options}` (why: `FIX_OPTIONS` in `msviper_gym/demo.py` and "
+        f"reports/table2). Measured on {c.n_fix_episodes} held-out `{c.fix_scenario}` episodes "
+        f"(seeds {fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
+        "",
+    ]
+    rows = []
+    for key, label in (
+        ("freezing_rate", "freezing"),
+        ("success_rate", "success"),
+        ("collision_rate", "collision"),
+        ("reward_per_timestep", "reward/ts"),
+    ):
+        kind = "float" if key == "reward_per_timestep" else "percent"
+        rows.append([label, fmt(before.get(key), kind), fmt(after.get(key), kind)])
+    lines.append(markdown_table(["metric", "before", "after"], rows))
+    lines += [
+        "",
+        f"e_O = {fmt(fix.e_o, 'float', 4)}, e_R = {fmt(fix.e_r)}"
+        + (f" ({fix.efficiency_note})" if fix.efficiency_note else "")
+        + ".",
+        "",
+    ]
+    if "msviper_fixed" in run.policies:
+        lines.append(
+            "The fixed tree is also tested on every curriculum stage above (row "
+            f'"{LABELS["msviper_fixed"]}").'
+        )
+    links = [
+        f"[`{run.files[key]}`]({run.files[key]})"
+        for key in sorted(run.files)
+        if key.startswith("fix ")
+    ]
+    lines += [
+        "",
+        "Files: " + ", ".join(links) + " (the edited tree's DOT highlights the edited nodes).",
+    ]
+    if "fix trajectories compared" in run.files:
+        seed = run.seeds.get("fix_trajectory_seed")
+        lines += [
+            "",
+            f"The same `{c.fix_scenario}` episode (seed {seed}: the first held-out episode in "
+            "which the original tree froze, if one did) before and after the fix:",
+            "",
+            f"![before and after the fix]({run.files['fix trajectories compared']})",
+        ]
+    return lines
 
 
 def _describe_file(key: str, run: DemoRun) -> str:

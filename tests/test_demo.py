@@ -93,10 +93,15 @@ def test_every_artefact_is_written(run: DemoRun) -> None:
         "trajectories/all.png",
         "trajectories/trajectories.json",
     ]
-    for name in ("expert", "ssviper", "msviper"):
+    fixed = "msviper_fixed" in run.policies  # the fix step edited at least one node
+    trees = ("ssviper", "msviper", "msviper_fixed") if fixed else ("ssviper", "msviper")
+    for name in ("expert", *trees):
         expected.append(f"trajectories/{name}.png")
-    for name in ("ssviper", "msviper"):
+    for name in trees:
         expected += [f"trees/{name}.txt", f"trees/{name}.dot", f"trees/{name}.json"]
+    expected += ["fix/freezing.json", "fix/freezing.md", "fix/msviper_fixed.dot", "fix/before.png"]
+    if fixed:
+        expected += ["fix/after.png", "fix/before_after.png"]
     for rel in expected:
         assert (out / rel).is_file(), rel
     assert sorted(run.files.values()) == sorted(expected)
@@ -109,8 +114,10 @@ def test_the_results_table_parses_and_matches_the_run(run: DemoRun) -> None:
     readme = (run.out / "README.md").read_text()
     header, rows = tables(readme)[0]
     assert header == TABLE_HEADER
-    assert [r[0] for r in rows] == ["Expert NN", "SSVIPER", "MSVIPER"]
-    for row, name in zip(rows, ("expert", "ssviper", "msviper"), strict=True):
+    names = list(run.policies)
+    assert names[:3] == ["expert", "ssviper", "msviper"]
+    assert [r[0] for r in rows] == [run.policies[n].label for n in names]
+    for row, name in zip(rows, names, strict=True):
         summary = run.summary(name)
         assert number(row[1]) == pytest.approx(summary["reward_per_timestep"], abs=5e-4)
         assert number(row[4]) == pytest.approx(summary["mean_episode_time"], abs=5e-3)
@@ -125,7 +132,7 @@ def test_the_results_table_parses_and_matches_the_run(run: DemoRun) -> None:
         t for t in tables(readme) if t[0][1:] == [f"`{s}`" for s in run.scenarios]
     )
     assert run.scenarios == ["empty", "static", "pedestrians", "crowd"]
-    assert len(stage_rows) == 3 and stage_header[0] == "policy"
+    assert len(stage_rows) == len(run.policies) and stage_header[0] == "policy"
     assert "paper's Table I" in readme and "2651" in readme
     # a computed comparison of the two trees, whichever way it goes
     ss, ms = run.policies["ssviper"].tree.node_count, run.policies["msviper"].tree.node_count
@@ -220,6 +227,7 @@ def test_the_pipeline_is_a_list_of_named_steps() -> None:
         "load expert",
         "distil SSVIPER",
         "distil MSVIPER",
+        "detect and fix",
         "evaluate",
         "render trajectories",
         "write report",
@@ -277,3 +285,27 @@ def test_held_out_seeds_sit_between_the_training_and_selection_ranges() -> None:
     with pytest.raises(DemoError):
         held_out_seeds(0, 1001)
     assert DemoConfig(seed=4).test_seed == held_out_seeds(4, 1)[0]
+
+
+# ---------------------------------------------------------------------------- detect and fix
+def test_the_fix_step_edits_a_copy_and_reports_before_and_after(run: DemoRun) -> None:
+    from msviper_gym.tree import diff_trees
+
+    fix = run.fix
+    assert fix is not None and fix.scenario == "blockade"
+    original = run.policies["msviper"].tree
+    assert original.n_plus() == 0  # the distilled tree itself is left as it was
+    assert diff_trees(original, fix.tree).n_plus == fix.modification.n_plus
+    assert ("msviper_fixed" in run.policies) == (fix.modification.n_plus > 0)
+    readme = (run.out / "README.md").read_text()
+    assert "## Detect and fix: freezing in `blockade`" in readme
+    _, rows = next(t for t in tables(readme) if t[0] == ["metric", "before", "after"])
+    by_metric = {r[0]: r[1:] for r in rows}
+    for label, key in (("freezing", "freezing_rate"), ("success", "success_rate")):
+        before, after = (number(v) for v in by_metric[label])
+        assert before == pytest.approx(100 * fix.before[key], abs=0.05)
+        assert after == pytest.approx(100 * fix.after[key], abs=0.05)
+    assert f"N+ = {fix.modification.n_plus} of N1 = {original.n_nodes}" in readme
+    fix_seeds = set(range(fix.evaluation_seeds[0], fix.evaluation_seeds[-1] + 1))
+    test_seeds = set(held_out_seeds(run.config.seed, run.config.n_test_episodes))
+    assert not fix_seeds & test_seeds
