@@ -73,6 +73,7 @@ __all__ = [
     "Step",
     "held_out_seeds",
     "prepare",
+    "resolve_curriculum",
     "resolve_expert_path",
     "run_demo",
     "used_seeds",
@@ -677,15 +678,15 @@ def resolve_expert_path(path: str | None, expert: Any = None) -> Path:
         raise DemoError(f"{exc}; pass --expert ZIP to use another expert") from None
 
 
-def _curriculum(config: DemoConfig) -> list[str]:
-    """The stages E: ``config.scenarios``, else the env's own curriculum order."""
+def resolve_curriculum(env_id: str, scenarios: Sequence[str] | None = None) -> list[str]:
+    """The stages E: ``scenarios`` when given, else the env's own curriculum order."""
     from msviper_gym.rollouts import as_env_factory
 
-    if config.scenarios is not None:
-        return list(config.scenarios)
-    names = as_env_factory(config.env_id).scenario_names()
+    if scenarios is not None:
+        return list(scenarios)
+    names = as_env_factory(env_id).scenario_names()
     if not names:
-        raise DemoError(f"{config.env_id} declares no curriculum; give the stages (scenarios=...)")
+        raise DemoError(f"{env_id} declares no curriculum; give the stages (scenarios=...)")
     return list(names)
 
 
@@ -698,7 +699,7 @@ def prepare(
 
     config.validate()
     expert_path = resolve_expert_path(config.expert, expert)
-    scenarios = _curriculum(config)
+    scenarios = resolve_curriculum(config.env_id, config.scenarios)
     out = prepare_output_dir(config.out, prefix="demo")
     run = DemoRun(config=config, out=out, expert_path=expert_path, command=command, verbose=verbose)
     run.scenarios = scenarios

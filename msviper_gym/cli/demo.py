@@ -23,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from msviper_gym.cli._types import non_negative_int, positive_int
 from msviper_gym.errors import MsviperError
 
 __all__ = ["CliDemoError", "register"]
@@ -32,31 +33,11 @@ class CliDemoError(MsviperError, ValueError):
     """Bad command-line input for ``demo`` or ``experiment``."""
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
-
-
 def _seed_list(text: str) -> tuple[int, ...]:
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if not parts:
         raise argparse.ArgumentTypeError(f"expected seeds separated by commas, got {text!r}")
-    return tuple(_seed(p) for p in parts)
+    return tuple(non_negative_int(p) for p in parts)
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -124,7 +105,7 @@ _QUIET = _Option(
 
 DEMO_OPTIONS: list[_Option] = [
     *_common("demo"),
-    _Option("--seed", "seed", "the one seed of the run (default 0)", _seed, 0, "S"),
+    _Option("--seed", "seed", "the one seed of the run (default 0)", non_negative_int, 0, "S"),
     _Option("--quick", "quick", "a tiny budget (seconds): checks the pipeline", switch=True),
     _QUIET,
 ]
@@ -134,12 +115,12 @@ TABLE1_OPTIONS: list[_Option] = [
     _Option(
         "--seeds", "seeds", "distillation seeds (default 0,1,2)", _seed_list, (0, 1, 2), "S,S,.."
     ),
-    _Option("--n-iter", "n_iter", "iterations per stage N (default 10)", _positive, 10, "N"),
+    _Option("--n-iter", "n_iter", "iterations per stage N (default 10)", positive_int, 10, "N"),
     _Option(
         "--trajectories",
         "trajectories",
         "trajectories per iteration M (default 10)",
-        _positive,
+        positive_int,
         10,
         "M",
     ),
@@ -147,7 +128,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--sample-size",
         "sample_size",
         "samples per tree n_s (default 30000)",
-        _positive,
+        positive_int,
         30_000,
         "NS",
     ),
@@ -155,7 +136,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--eval-episodes",
         "eval_episodes",
         "selection trials per candidate n_cv (default 20)",
-        _positive,
+        positive_int,
         20,
         "K",
     ),
@@ -163,7 +144,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--test-episodes",
         "test_episodes",
         "held-out test episodes per policy and seed (default 50)",
-        _positive,
+        positive_int,
         50,
         "T",
     ),
@@ -172,7 +153,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--viper-iter",
         "viper_iter",
         "VIPER iterations (default: N x stages, as many as MSVIPER; the reference is 80)",
-        _positive,
+        positive_int,
         None,
         "V",
     ),
@@ -188,7 +169,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--length",
         "length",
         "trajectory length l_t (default: the env's time limit)",
-        _positive,
+        positive_int,
         None,
         "L",
     ),
@@ -196,7 +177,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--max-steps",
         "max_steps",
         "step cap of selection and test episodes (default: the env's time limit)",
-        _positive,
+        positive_int,
         None,
         "S",
     ),
@@ -204,7 +185,7 @@ TABLE1_OPTIONS: list[_Option] = [
         "--max-depth",
         "max_depth",
         "CART depth cap of every tree (default: none, grown to purity as in Algorithm 1)",
-        _positive,
+        positive_int,
         None,
         "D",
     ),

@@ -24,6 +24,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from msviper_gym.cli._types import positive_int
 from msviper_gym.errors import MsviperError
 from msviper_gym.tree import DecisionTree
 
@@ -57,16 +58,6 @@ def _option(text: str) -> tuple[str, Any]:
     except json.JSONDecodeError:
         parsed = value
     return key.strip(), parsed
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
 
 
 def _env(env_id: str | None) -> Any:
@@ -193,7 +184,7 @@ def _common(p: argparse.ArgumentParser, *, env_required: bool) -> None:
     )
     p.add_argument("--scenario", metavar="S", default=None, help="scenario of the env")
     p.add_argument(
-        "--episodes", metavar="K", type=_positive, default=10,
+        "--episodes", metavar="K", type=positive_int, default=10,
         help="episodes for detection (default 10)",
     )
     p.add_argument(
@@ -227,7 +218,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     fix.add_argument("--out", metavar="NEW", required=True, help="where to write the new tree")
     fix.add_argument("--modifier", metavar="NAME", default=None, help="modifier (default: NAME)")
     fix.add_argument(
-        "--eval-episodes", metavar="K", type=_positive, default=None,
+        "--eval-episodes", metavar="K", type=positive_int, default=None,
         help="evaluation episodes before and after (default: --episodes)",
     )
     fix.add_argument(

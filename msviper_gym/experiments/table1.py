@@ -373,17 +373,6 @@ def size_at_equal_samples(
 
 
 # ---------------------------------------------------------------------------- the run
-def _scenarios(config: Table1Config) -> list[str]:
-    from msviper_gym.rollouts import as_env_factory
-
-    if config.scenarios is not None:
-        return list(config.scenarios)
-    names = as_env_factory(config.env_id).scenario_names()
-    if not names:
-        raise Table1Error(f"{config.env_id} declares no curriculum; give the stages (scenarios)")
-    return list(names)
-
-
 def _distiller(
     method: str, config: Table1Config, scenarios: list[str], seed: int, verbose: bool
 ) -> Any:
@@ -444,7 +433,12 @@ def run_table1(
         TimeRemainingColumn,
     )
 
-    from msviper_gym.demo import held_out_seeds, resolve_expert_path, used_seeds
+    from msviper_gym.demo import (
+        held_out_seeds,
+        resolve_curriculum,
+        resolve_expert_path,
+        used_seeds,
+    )
     from msviper_gym.evaluation import evaluate
     from msviper_gym.experts import as_expert, load_expert
     from msviper_gym.report import prepare_output_dir
@@ -455,7 +449,7 @@ def run_table1(
     expert_path = resolve_expert_path(config.expert, expert)
     out = prepare_output_dir(config.out, prefix="table1")
     expert_obj = as_expert(expert) if expert is not None else load_expert(expert_path)
-    scenarios = _scenarios(config)
+    scenarios = resolve_curriculum(config.env_id, config.scenarios)
     final = scenarios[-1]
     result = Table1Result(config=config, out=out, scenarios=scenarios, command=command)
     console = Console()
