@@ -13,6 +13,10 @@ part of the timed loop (random actions collide often, so resets are frequent).
   heap of the 64-env batch per env. Target <= 1 MB.
 * **highway-fast-v0**: ``gym.make("highway-fast-v0")`` stepped with random actions in the same
   run; the ratios compare our single env and our batch with it.
+* **lidar, numba vs numpy**: one 512-beam scan of sampled ``pedestrians`` worlds by the env's
+  numba kernel against the same exact cast written as vectorised numpy (every beam against
+  every segment and circle at once, no culling); the issue allows numba only where it buys
+  >= 2x, and this is the hot loop it is used for.
 
 Each timed loop runs ``--repeats`` times (default 3) and the best rate is reported with the
 median beside it: on a shared machine the best run is the closest to the code's own speed.
@@ -158,6 +162,63 @@ def highway_rate(steps: int, seed: int = 0) -> float:
     return steps / elapsed
 
 
+def numpy_scan(layout, spec) -> np.ndarray:
+    """An exact 512-beam cast in vectorised numpy: (beams x segments) and (beams x circles)."""
+    x, y, th = layout.robot
+    ang = spec.angles + th
+    dx, dy = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    seg = layout.segments
+    ex, ey = (seg[:, 2] - seg[:, 0])[None], (seg[:, 3] - seg[:, 1])[None]
+    wx, wy = (seg[:, 0] - x)[None], (seg[:, 1] - y)[None]
+    den = dx * ey - dy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wx * ey - wy * ex) / den
+        u = (wx * dy - wy * dx) / den
+    t = np.where((den != 0) & (t >= 0) & (u >= 0) & (u <= 1), t, np.inf)
+    discs = np.concatenate(
+        [layout.circles, np.column_stack([layout.ped_pos, layout.ped_radius])], axis=0
+    )
+    cx, cy, r = (discs[:, 0] - x)[None], (discs[:, 1] - y)[None], discs[:, 2][None]
+    proj = dx * cx + dy * cy
+    disc = r * r - (cx * cx + cy * cy - proj * proj)
+    with np.errstate(invalid="ignore"):
+        tc = np.where((disc >= 0) & (proj > 0), proj - np.sqrt(disc), np.inf)
+    best = np.minimum(t.min(axis=1, initial=np.inf), tc.min(axis=1, initial=np.inf))
+    return np.minimum(best, spec.max_range)
+
+
+def lidar_numba_vs_numpy(n_worlds: int = 50, repeats: int = 200) -> tuple[float, float, float]:
+    """Mean µs per scan of the env's numba kernel and of :func:`numpy_scan`, and their max
+    absolute difference, over ``n_worlds`` sampled ``pedestrians`` worlds."""
+    from msviper_gym.envs.indoor import IndoorEnv
+    from msviper_gym.envs.indoor.lidar import beam_tables, cast_scan
+
+    env = IndoorEnv(scenario=SCENARIO)
+    spec = env.lidar_spec
+    cos, sin, params = beam_tables(spec)
+    layouts = []
+    for seed in range(n_worlds):
+        env.reset(seed=seed)
+        layouts.append(env.world)
+    out = np.empty(spec.n_beams)
+
+    def numba_scan(w) -> np.ndarray:
+        cast_scan(w.robot, w.segments, len(w.segments), w.circles, len(w.circles), w.ped_pos,
+                  w.ped_radius, len(w.ped_pos), cos, sin, params, out)
+        return out
+
+    diff = max(float(np.abs(numba_scan(w) - numpy_scan(w, spec)).max()) for w in layouts)
+    times = []
+    for fn in (numba_scan, lambda w: numpy_scan(w, spec)):
+        t0 = time.perf_counter()
+        for _ in range(max(1, repeats // n_worlds)):
+            for w in layouts:
+                fn(w)
+        times.append(1e6 * (time.perf_counter() - t0) / (max(1, repeats // n_worlds) * n_worlds))
+    env.close()
+    return times[0], times[1], diff
+
+
 def _verdict(ok: bool) -> str:
     return "meets target" if ok else "BELOW TARGET"
 
@@ -184,6 +245,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     single, batched = max(single_rates), max(batched_rates)
     mem = memory_per_env(10 if args.quick else 100)
     highway = None if args.no_highway else highway_rate(highway_steps)
+    lidar_numba, lidar_numpy, lidar_diff = lidar_numba_vs_numpy(
+        10 if args.quick else 50, 50 if args.quick else 1_000
+    )
 
     mb = 1024 * 1024
     print(f"MSViper/Indoor-v0, scenario {SCENARIO!r}, 213-feature observation, random actions")
@@ -203,6 +267,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"highway-fast-v0    {highway:>12,.1f} steps/s      ({highway_steps} steps)")
         print(f"  ratio single / highway   {single / highway:>10,.0f} x")
         print(f"  ratio batched / highway  {batched / highway:>10,.0f} x")
+    print(f"lidar, 512 beams, {SCENARIO} worlds: numba {lidar_numba:,.1f} µs/scan, vectorised numpy "
+          f"{lidar_numpy:,.1f} µs/scan -> {lidar_numpy / lidar_numba:,.1f}x  (numba allowed at "
+          f">= 2x: {_verdict(lidar_numpy / lidar_numba >= 2.0)}; max |difference| {lidar_diff:.1e} m)")
 
 
 if __name__ == "__main__":
