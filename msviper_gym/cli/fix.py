@@ -13,7 +13,8 @@ found and changed, N1, N2, N+, the target metric and success/collision before an
 held-out seeds (by default the seeds right after the detection seeds), e_O and e_R. A
 modifier whose result is not a valid tree (or uses actions the env lacks) is refused and
 nothing is written. Plugin options are given as ``--option KEY=VALUE`` (VALUE read as JSON
-when it parses, else as text), e.g. ``--option m_a=2 --option rule=forced``.
+when it parses, a comma-separated list of such values, else text), e.g. ``--option m_a=2
+--option rule=forced --option stop_actions=1,3,5,7,8``.
 """
 
 from __future__ import annotations
@@ -53,11 +54,19 @@ def _option(text: str) -> tuple[str, Any]:
     key, sep, value = text.partition("=")
     if not sep or not key.strip():
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key.strip(), _value(value)
+
+
+def _value(text: str) -> Any:
+    """A JSON value (``2``, ``true``, ``[1, 3]``), a comma-separated list of them (``1,3,5``),
+    or else the text itself."""
     try:
-        parsed: Any = json.loads(value)
+        return json.loads(text)
     except json.JSONDecodeError:
-        parsed = value
-    return key.strip(), parsed
+        pass
+    if "," in text:
+        return [_value(part.strip()) for part in text.split(",") if part.strip()]
+    return text
 
 
 def _env(env_id: str | None) -> Any:
@@ -193,7 +202,7 @@ def _common(p: argparse.ArgumentParser, *, env_required: bool) -> None:
     )
     p.add_argument(
         "--option", metavar="KEY=VALUE", type=_option, action="append", default=[],
-        help="plugin option (repeatable); VALUE is JSON or text",
+        help="plugin option (repeatable); VALUE is JSON, a comma-separated list, or text",
     )
 
 

@@ -235,3 +235,13 @@ def test_fix_needs_env_and_out(capsys, turn_tree) -> None:
     with pytest.raises(SystemExit):
         main(["fix", "oscillation", str(turn_tree), "--env", TURN_ID])
     capsys.readouterr()
+
+
+def test_option_values_json_lists_and_text() -> None:
+    from msviper_gym.cli.fix import _option
+
+    assert _option("m_a=2") == ("m_a", 2)
+    assert _option("stop_actions=1,3,5") == ("stop_actions", [1, 3, 5])
+    assert _option("stop_actions=[1, 3]") == ("stop_actions", [1, 3])
+    assert _option("rule=forced") == ("rule", "forced")
+    assert _option("names=a,b") == ("names", ["a", "b"])
