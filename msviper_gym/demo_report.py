@@ -1,0 +1,588 @@
+"""The report of a demo run: README.md, metrics.json and the files they link, written by
+:func:`write_report`, the last step of :data:`msviper_gym.demo.PIPELINE`.
+
+README.md puts the results table first, then the pictures, the trees and every setting (see
+:func:`_readme`); metrics.json holds everything measured (see :func:`_metrics`). Both read the
+:class:`~msviper_gym.demo.DemoRun` the earlier steps filled in; this module imports nothing from
+:mod:`msviper_gym.demo` at run time (it is the other way round).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from msviper_gym.demo import DemoRun, PolicyEntry
+
+__all__ = ["LABELS", "write_report"]
+
+
+#: Display names of the policies the demo makes.
+LABELS = {
+    "expert": "Expert NN",
+    "ssviper": "SSVIPER",
+    "msviper": "MSVIPER",
+    "msviper_fixed": "MSVIPER, freezing fixed",
+}
+
+
+def write_report(run: DemoRun) -> None:
+    """Write the report directory (see :func:`_readme` for what README.md holds)."""
+    from msviper_gym import report
+
+    out = run.out
+    files: dict[str, str] = {}
+    # trees: text, DOT, JSON
+    for name, entry in run.policies.items():
+        if entry.tree is not None:
+            for kind, path in report.write_tree_files(entry.tree, out / "trees", name).items():
+                files[f"tree {name} {kind}"] = _rel(path, out)
+    # tree size and reward against samples, and its data
+    histories = {LABELS.get(k, k): [d.history_] for k, d in run.distillers.items()}
+    if histories:
+        selected = {LABELS.get(k, k): [d.best_index_] for k, d in run.distillers.items()}
+        files["plot learning curves"] = _rel(
+            report.plot_learning_curves(
+                histories,
+                out / "plots" / "learning_curves.png",
+                selected=selected,
+                title=f"Tree size and reward against samples ({run.config.env_id})",
+            ),
+            out,
+        )
+        files["data learning curves"] = _rel(
+            report.write_csv(
+                out / "plots" / "learning_curves.csv", _CURVE_COLUMNS, _curve_rows(run.distillers)
+            ),
+            out,
+        )
+    # trajectories
+    for name, traj in run.trajectories.items():
+        files[f"trajectory {name}"] = _rel(
+            report.plot_trajectory(traj, out / "trajectories" / f"{name}.png"), out
+        )
+    if run.trajectories:
+        files["trajectories compared"] = _rel(
+            report.plot_trajectories(
+                {run.policies[k].label: t for k, t in run.trajectories.items()},
+                out / "trajectories" / "all.png",
+            ),
+            out,
+        )
+        files["trajectory data"] = _rel(
+            report.write_json(
+                out / "trajectories" / "trajectories.json",
+                {k: {**t.summary(), "path": t.poses[:, :2]} for k, t in run.trajectories.items()},
+            ),
+            out,
+        )
+    # the freezing fix: its report, the edited tree with the edited nodes highlighted, and the
+    # same episode before and after
+    if run.fix is not None:
+        from msviper_gym.tree.export import export_graphviz
+
+        fix_dir = out / "fix"
+        files["fix report"] = _rel(
+            report.write_json(fix_dir / "freezing.json", run.fix.to_dict()), out
+        )
+        report.write_text(fix_dir / "freezing.md", run.fix.to_markdown())
+        files["fix report text"] = _rel(fix_dir / "freezing.md", out)
+        edited = run.fix.modification.diff.nodes
+        report.write_text(
+            fix_dir / "msviper_fixed.dot", export_graphviz(run.fix.tree, highlight=edited)
+        )
+        files["fix tree dot"] = _rel(fix_dir / "msviper_fixed.dot", out)
+        for key, traj in run.fix_trajectories.items():
+            files[f"fix trajectory {key}"] = _rel(
+                report.plot_trajectory(traj, fix_dir / f"{key}.png"), out
+            )
+        if len(run.fix_trajectories) == 2:
+            files["fix trajectories compared"] = _rel(
+                report.plot_trajectories(
+                    {t.policy: t for t in run.fix_trajectories.values()},
+                    fix_dir / "before_after.png",
+                ),
+                out,
+            )
+    # every test episode, then every metric
+    files["episodes"] = _rel(
+        report.write_json(
+            out / "episodes.json",
+            {
+                name: {stage: ev.to_dict() for stage, ev in stages.items()}
+                for name, stages in run.evaluations.items()
+            },
+        ),
+        out,
+    )
+    files["metrics"] = "metrics.json"
+    files["report"] = "README.md"
+    run.files = files
+    run.wall_time = time.perf_counter() - run.started
+    report.write_json(out / "metrics.json", _metrics(run))
+    report.write_text(out / "README.md", _readme(run))
+
+
+_CURVE_COLUMNS = (
+    "method",
+    "iteration",
+    "scenario",
+    "samples",
+    "train_samples",
+    "nodes",
+    "depth",
+    "reward_per_timestep",
+    "success_rate",
+    "selected",
+)
+
+
+def _curve_rows(distillers: Mapping[str, Any]) -> list[list[Any]]:
+    rows = []
+    for name, d in distillers.items():
+        for row in d.history_:
+            rows.append(
+                [
+                    name,
+                    row["iteration"],
+                    row["scenario"],
+                    row["samples"],
+                    row["train_samples"],
+                    row["nodes"],
+                    row["depth"],
+                    row["reward_per_timestep"],
+                    row["success_rate"],
+                    row["iteration"] == d.best_index_,
+                ]
+            )
+    return rows
+
+
+def _rel(path: Path, root: Path) -> str:
+    return path.relative_to(root).as_posix()
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from msviper_gym._version import __version__
+
+    out = {"msviper-gym": __version__, "python": platform.python_version()}
+    for dist in ("gymnasium", "stable-baselines3", "scikit-learn", "numpy", "torch"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            continue
+    return out
+
+
+def _tree_shape(entry: PolicyEntry) -> tuple[int | None, int | None]:
+    if entry.tree is None:
+        return None, None
+    return int(entry.tree.node_count), int(entry.tree.depth)
+
+
+def _history_rows(history: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    return [{k: v for k, v in row.items() if k != "eval_trials"} for row in history]
+
+
+def _metrics(run: DemoRun) -> dict[str, Any]:
+    """Everything measured, in one JSON document."""
+    policies = {}
+    for name, entry in run.policies.items():
+        nodes, depth = _tree_shape(entry)
+        policies[name] = {
+            "label": entry.label,
+            "source": entry.source,
+            "nodes": nodes,
+            "depth": depth,
+            "test": {stage: ev.summary for stage, ev in run.evaluations.get(name, {}).items()},
+        }
+    distillation = {
+        name: {
+            "params": {k: v for k, v in d.get_params().items() if k != "verbose"},
+            "best_index": d.best_index_,
+            "selection": d.selection_,
+            "dataset": d.dataset_,
+            "scenarios": d.scenarios_,
+            "eval_scenarios": d.eval_scenarios_,
+            "fit_time": d.fit_time_,
+            "history": _history_rows(d.history_),
+        }
+        for name, d in run.distillers.items()
+    }
+    return {
+        "command": run.command,
+        "config": asdict(run.config),
+        "expert": run.expert_info,
+        "env_id": run.config.env_id,
+        "scenarios": run.scenarios,
+        "final_stage": run.final_stage if run.scenarios else None,
+        "test_stages": run.test_stages if run.scenarios else [],
+        "seeds": run.seeds,
+        "policies": policies,
+        "distillation": distillation,
+        "trajectories": {k: t.summary() for k, t in run.trajectories.items()},
+        "files": run.files,
+        "step_times": run.step_times,
+        "wall_time": run.wall_time,
+        "versions": _versions(),
+        "platform": platform.platform(),
+        "created": datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def _readme(run: DemoRun) -> str:
+    """README.md: the results table first, then the pictures, the trees and every setting."""
+    from msviper_gym.experiments.table1 import PAPER_TABLE1, findings
+    from msviper_gym.report import fmt, markdown_table
+    from msviper_gym.tree.export import export_text
+
+    c = run.config
+    final = run.final_stage
+    lines = [f"# MSVIPER demo: {c.env_id}", ""]
+    lines.append(
+        f"The expert `{run.expert_path.name}` was distilled into decision trees with SSVIPER "
+        f"(N = {c.n_iter} iterations on the final stage, `{final}`) and MSVIPER (N = {c.n_iter} "
+        f"iterations on each stage of {' → '.join(f'`{s}`' for s in run.scenarios)}), M = "
+        f"{c.n_trajectories} expert trajectories per iteration, n_s = {c.sample_size:,} "
+        f"samples per tree, the best of the candidates by n_cv = {c.n_eval_episodes} trials. "
+        f"Every policy was then tested on {c.n_test_episodes} held-out episodes per stage "
+        "(seeds no training or selection episode used)."
+        + (
+            " **Quick budget** (`--quick`): the numbers only show that the pipeline runs."
+            if c.quick
+            else ""
+        )
+    )
+    lines += [
+        "",
+        f"## Results on the final stage (`{final}`, {c.n_test_episodes} test episodes)",
+        "",
+    ]
+    headers = [
+        "policy",
+        "reward/ts (test)",
+        "nodes",
+        "depth",
+        "episode time (s)",
+        "success",
+        "collision",
+        "timeout",
+    ]
+    rows = []
+    ours: dict[str, dict[str, Any]] = {}
+    for name, entry in run.policies.items():
+        s = run.summary(name)
+        nodes, depth = _tree_shape(entry)
+        ours[name] = {
+            "reward_per_timestep": s["reward_per_timestep"],
+            "nodes": nodes,
+            "depth": depth,
+            "episode_time": s["mean_episode_time"],
+        }
+        rows.append(
+            [
+                entry.label,
+                fmt(s["reward_per_timestep"]),
+                fmt(nodes, "int"),
+                fmt(depth, "int"),
+                fmt(s["mean_episode_time"], digits=2),
+                fmt(s["success_rate"], "percent"),
+                fmt(s["collision_rate"], "percent"),
+                fmt(s["timeout_rate"], "percent"),
+            ]
+        )
+    lines.append(markdown_table(headers, rows))
+    lines.append(
+        "reward/ts: total reward over total steps of all test episodes (Table I's measure); "
+        "episode time: mean simulated seconds per episode; success, collision and timeout: "
+        "share of test episodes ending so."
+        + (
+            f" Episodes were cut at {c.max_steps} steps (`max_steps`), so some end in none of "
+            "the three."
+            if c.max_steps
+            else ""
+        )
+    )
+    lines += ["", "What these numbers show (computed from the table above):", ""]
+    lines += [f"- {text}" for text in findings(ours)]
+    lines += ["", "The paper's Table I (obstacle avoidance), for reference:", ""]
+    lines.append(
+        markdown_table(
+            ["policy", "reward/ts (test)", "nodes", "depth", "runtime (s)"],
+            [
+                [
+                    LABELS.get(k, k),
+                    fmt(v["reward_per_timestep"], digits=2),
+                    fmt(v["nodes"], "int"),
+                    fmt(v["depth"], "int"),
+                    fmt(v["episode_time"], digits=2),
+                ]
+                for k, v in PAPER_TABLE1.items()
+            ],
+        )
+    )
+    if len(run.test_stages) > 1:
+        lines += [
+            "",
+            "## Every stage",
+            "",
+            f"reward/ts (test) and success rate per stage, {c.n_test_episodes} episodes each:",
+            "",
+        ]
+        stage_rows = []
+        for name, entry in run.policies.items():
+            cells = [entry.label]
+            for stage in run.test_stages:
+                s = run.summary(name, stage)
+                cells.append(
+                    f"{fmt(s['reward_per_timestep'])} · {fmt(s['success_rate'], 'percent')}"
+                )
+            stage_rows.append(cells)
+        lines.append(markdown_table(["policy", *[f"`{s}`" for s in run.test_stages]], stage_rows))
+    if run.fix is not None:
+        lines += _fix_section(run)
+    if "plot learning curves" in run.files:
+        lines += [
+            "",
+            "## Tree size and reward against samples",
+            "",
+            f"![tree size and reward against samples]({run.files['plot learning curves']})",
+            "",
+            "One point per iteration (candidate tree): its node count and its reward/ts in "
+            "the selection trials, against the samples aggregated in D so far; the star is "
+            "the selected tree; dotted lines mark where MSVIPER moves to the next stage. "
+            "SSVIPER's selection trials run on the final stage, MSVIPER's are spread over "
+            "every stage, so the two reward curves are not on the same footing (the test "
+            "results above are). "
+            f"Data: [`{run.files['data learning curves']}`]"
+            f"({run.files['data learning curves']}).",
+        ]
+    if run.trajectories:
+        lines += [
+            "",
+            f"## Trajectories (`{final}`, seed {c.test_seed})",
+            "",
+            "Every policy from the same start in the same world (test episode 0). The "
+            "background is the env's own rendering at the start; the line is the robot's "
+            "path, orange lines are the pedestrians' tracks; the end marker is a star "
+            "(goal reached), a cross (collision) or a square (timeout).",
+            "",
+            f"![all policies]({run.files['trajectories compared']})",
+            "",
+        ]
+        for name, traj in run.trajectories.items():
+            label = run.policies[name].label
+            lines.append(
+                f"**{label}**: {traj.outcome} after {traj.duration:.1f} s, reward "
+                f"{traj.total_reward:.2f}."
+            )
+            lines += ["", f"![{label}]({run.files[f'trajectory {name}']})", ""]
+    trees = [(n, e) for n, e in run.policies.items() if e.tree is not None]
+    if trees:
+        lines += ["## The trees", ""]
+        for name, entry in trees:
+            nodes, depth = _tree_shape(entry)
+            lines.append(
+                f"**{entry.label}** ({nodes} nodes, depth {depth}; {entry.source}): "
+                f"[text]({run.files[f'tree {name} text']}), "
+                f"[Graphviz DOT]({run.files[f'tree {name} dot']}) (`dot -Tsvg`), "
+                f"[JSON]({run.files[f'tree {name} json']}) (`DecisionTree.load`, "
+                "`msviper tree show`)."
+            )
+            lines.append("")
+        main = run.policies.get("msviper", trees[-1][1])
+        lines += [
+            f"The top of the {main.label} tree (depth ≤ 3):",
+            "",
+            "```",
+            export_text(main.tree, max_depth=3, decimals=2).rstrip(),
+            "```",
+            "",
+        ]
+    lines += ["## Settings and seeds", ""]
+    settings = [
+        ["command", f"`{run.command}`" if run.command else "(library call)"],
+        ["env", f"`{c.env_id}`"],
+        ["expert", f"`{run.expert_info.get('path')}`"],
+        ["expert sha256", f"`{run.expert_info.get('sha256')}`"],
+        ["expert fingerprint", f"`{run.expert_info.get('fingerprint')}`"],
+        ["curriculum E", " → ".join(run.scenarios)],
+        ["N (iterations per stage)", c.n_iter],
+        ["M (trajectories per iteration)", c.n_trajectories],
+        ["l_t (trajectory length)", c.trajectory_length or "env time limit"],
+        ["n_s (samples per tree)", f"{c.sample_size:,}"],
+        ["n_cv (selection trials per candidate)", c.n_eval_episodes],
+        ["test episodes per stage", c.n_test_episodes],
+        ["test stages", ", ".join(run.test_stages)],
+        ["episode step cap", c.max_steps or "env time limit"],
+        ["seed (distillation)", c.seed],
+        [
+            "training episode seeds",
+            _range(run.seeds.get("training_seed_range"))
+            + f" ({run.seeds.get('training_seeds_used', 0)} seeds)",
+        ],
+        [
+            "selection trial seeds",
+            _range(run.seeds.get("selection_seed_range"))
+            + f" ({run.seeds.get('selection_seeds_used', 0)} seeds)",
+        ],
+        [
+            "test episode seeds",
+            _range(run.seeds.get("test_seeds")) + " (checked: disjoint from the two above)",
+        ],
+        ["trajectory seed", c.test_seed],
+    ]
+    lines.append(markdown_table(["setting", "value"], settings, align=["l", "l"]))
+    manifest = run.expert_info.get("manifest")
+    if isinstance(manifest, Mapping):
+        keys = [k for k in ("command", "seed", "commit", "wall_seconds") if k in manifest]
+        if keys:
+            lines += [
+                "",
+                "The expert's manifest: "
+                + "; ".join(f"{k}: `{_manifest_value(manifest[k])}`" for k in keys)
+                + ".",
+            ]
+    lines += ["", "## Run", ""]
+    lines.append(
+        markdown_table(
+            ["step", "time (s)"],
+            [[name, f"{seconds:.1f}"] for name, seconds in run.step_times.items()],
+        )
+    )
+    total = run.wall_time if run.wall_time is not None else time.perf_counter() - run.started
+    versions = ", ".join(f"{k} {v}" for k, v in _versions().items())
+    lines += [
+        "",
+        f"Wall time before writing the report: {total:.1f} s. {versions}. "
+        f"{platform.platform()}; {_cpus()} CPUs.",
+        "",
+    ]
+    lines += ["## Files", ""]
+    lines += [
+        f"- [`{path}`]({path}): {_describe_file(key, run)}"
+        for key, path in sorted(run.files.items(), key=lambda x: x[1])
+    ]
+    return "\n".join(lines) + "\n"
+
+
+_FILE_TEXT = {
+    "plot learning curves": "tree size and candidate reward against samples (plot)",
+    "data learning curves": "the data of that plot, one row per iteration (CSV)",
+    "trajectories compared": "every policy's path on the trajectory seed, one picture",
+    "trajectory data": "the trajectories' outcomes and paths (JSON)",
+    "episodes": "every test episode of every policy on every stage (JSON)",
+    "metrics": "every setting, seed, history and measure of the run (JSON)",
+    "report": "this report",
+}
+_TREE_TEXT = {
+    "text": "as text (`export_text`)",
+    "dot": "as Graphviz DOT (`export_graphviz`)",
+    "json": "as JSON (`DecisionTree.load`)",
+}
+
+
+def _fix_section(run: DemoRun) -> list[str]:
+    """README lines of the detect-and-fix step."""
+    from msviper_gym.report import fmt, markdown_table
+
+    c, fix = run.config, run.fix
+    mod = fix.modification
+    before, after = fix.before or {}, fix.after or {}
+    lines = [
+        "",
+        f"## Detect and fix: freezing in `{c.fix_scenario}`",
+        "",
+        f"The freezing detector (Algorithm 2, from the leaves' boxes and the feature layout) found "
+        f"{len(fix.findings.items)} leaves of the MSVIPER tree; the modifier (Algorithm 3) turned "
+        f"them, editing N+ = {mod.n_plus} of N1 = {mod.n1} nodes (N2 = {mod.n2}), without "
+        f"retraining. Options: `{fix.options}` (why: `FIX_OPTIONS` in `msviper_gym/demo.py` and "
+        f"reports/table2). Measured on {c.n_fix_episodes} held-out `{c.fix_scenario}` episodes "
+        f"(seeds {fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
+        "",
+    ]
+    rows = []
+    for key, label in (
+        ("freezing_rate", "freezing"),
+        ("success_rate", "success"),
+        ("collision_rate", "collision"),
+        ("reward_per_timestep", "reward/ts"),
+    ):
+        kind = "float" if key == "reward_per_timestep" else "percent"
+        rows.append([label, fmt(before.get(key), kind), fmt(after.get(key), kind)])
+    lines.append(markdown_table(["metric", "before", "after"], rows))
+    lines += [
+        "",
+        f"e_O = {fmt(fix.e_o, 'float', 4)}, e_R = {fmt(fix.e_r)}"
+        + (f" ({fix.efficiency_note})" if fix.efficiency_note else "")
+        + ".",
+        "",
+    ]
+    if "msviper_fixed" in run.policies:
+        lines.append(
+            "The fixed tree is also tested on every curriculum stage above (row "
+            f'"{LABELS["msviper_fixed"]}").'
+        )
+    links = [
+        f"[`{run.files[key]}`]({run.files[key]})"
+        for key in sorted(run.files)
+        if key.startswith("fix ")
+    ]
+    lines += [
+        "",
+        "Files: " + ", ".join(links) + " (the edited tree's DOT highlights the edited nodes).",
+    ]
+    if "fix trajectories compared" in run.files:
+        seed = run.seeds.get("fix_trajectory_seed")
+        lines += [
+            "",
+            f"The same `{c.fix_scenario}` episode (seed {seed}: the first held-out episode in "
+            "which the original tree froze, if one did) before and after the fix:",
+            "",
+            f"![before and after the fix]({run.files['fix trajectories compared']})",
+        ]
+    return lines
+
+
+def _describe_file(key: str, run: DemoRun) -> str:
+    """What the report file with id ``key`` holds."""
+    if key in _FILE_TEXT:
+        return _FILE_TEXT[key]
+    kind, _, rest = key.partition(" ")
+    if kind == "tree":
+        name, _, fmt_ = rest.rpartition(" ")
+        return f"the {_label(run, name)} tree {_TREE_TEXT.get(fmt_, fmt_)}"
+    if kind == "trajectory":
+        return f"the {_label(run, rest)} trajectory, with frames"
+    return key
+
+
+def _label(run: DemoRun, name: str) -> str:
+    entry = run.policies.get(name)
+    return entry.label if entry is not None else name
+
+
+def _manifest_value(value: Any) -> str:
+    """A manifest entry for the README: a command given as a list reads as a command line."""
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        import shlex
+
+        return shlex.join(value)
+    return str(value)
+
+
+def _range(pair: Sequence[int] | None) -> str:
+    return f"{pair[0]} … {pair[1]}" if pair else "n/a"
+
+
+def _cpus() -> int:
+    return os.cpu_count() or 1
