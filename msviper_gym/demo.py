@@ -56,6 +56,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from msviper_gym._settings import check_positive_ints
+
 # the report step (README.md, metrics.json ...) and the policies' display names live there
 from msviper_gym.demo_report import LABELS, _metrics, write_report
 from msviper_gym.errors import MsviperError
@@ -209,22 +211,13 @@ class DemoConfig:
 
     def validate(self) -> None:
         """Raise :class:`DemoError` for a setting out of range."""
-        for name in (
-            "n_iter",
-            "n_trajectories",
-            "sample_size",
-            "n_eval_episodes",
-            "n_test_episodes",
-            "render_size",
-            "n_fix_episodes",
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise DemoError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("trajectory_length", "max_steps"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, int) or value < 1):
-                raise DemoError(f"{name} must be a positive integer or None, got {value!r}")
+        check_positive_ints(
+            self,
+            ("n_iter", "n_trajectories", "sample_size", "n_eval_episodes", "n_test_episodes",
+             "render_size", "n_fix_episodes"),
+            DemoError,
+            optional=("trajectory_length", "max_steps"),
+        )  # fmt: skip
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise DemoError(f"seed must be an integer >= 0, got {self.seed!r}")
         held_out_seeds(self.seed, self.n_test_episodes)

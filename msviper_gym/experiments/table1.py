@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from msviper_gym._settings import check_positive_ints
 from msviper_gym.errors import MsviperError
 
 __all__ = [
@@ -128,20 +129,12 @@ class Table1Config:
         for s in self.seeds:
             if isinstance(s, bool) or not isinstance(s, int) or s < 0:
                 raise Table1Error(f"seeds must be integers >= 0, got {s!r}")
-        for name in (
-            "n_iter",
-            "n_trajectories",
-            "sample_size",
-            "n_eval_episodes",
-            "n_test_episodes",
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise Table1Error(f"{name} must be a positive integer, got {value!r}")
-        for name in ("viper_iter", "trajectory_length", "max_steps", "max_depth"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, int) or value < 1):
-                raise Table1Error(f"{name} must be a positive integer or None, got {value!r}")
+        check_positive_ints(
+            self,
+            ("n_iter", "n_trajectories", "sample_size", "n_eval_episodes", "n_test_episodes"),
+            Table1Error,
+            optional=("viper_iter", "trajectory_length", "max_steps", "max_depth"),
+        )
         if self.scenarios is not None and (isinstance(self.scenarios, str) or not self.scenarios):
             raise Table1Error(
                 f"scenarios must be a non-empty list of names, got {self.scenarios!r}"

@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from msviper_gym._settings import check_positive_ints
 from msviper_gym.errors import MsviperError, did_you_mean
 from msviper_gym.experiments._table2_findings import _AGG_KEYS as _AGG_KEYS
 from msviper_gym.experiments._table2_findings import _aggregate, findings, summarize_values
@@ -189,11 +190,12 @@ class Table2Config:
                 raise Table2Error(
                     f"unknown row {r!r}; expected some of {list(ROWS)}." + did_you_mean(r, ROWS)
                 )
-        for name in ("n_iter", "n_trajectories", "n_eval_episodes", "n_detection_episodes",
-                     "n_test_episodes", "n_side_episodes", "n_expert_episodes"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise Table2Error(f"{name} must be a positive integer, got {value!r}")
+        check_positive_ints(
+            self,
+            ("n_iter", "n_trajectories", "n_eval_episodes", "n_detection_episodes",
+             "n_test_episodes", "n_side_episodes", "n_expert_episodes"),
+            Table2Error,
+        )  # fmt: skip
         if not self.oscillation_detection_episodes or any(
             not isinstance(n, int) or not 1 <= n <= self.n_detection_episodes
             for n in self.oscillation_detection_episodes
