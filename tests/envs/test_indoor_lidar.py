@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from msviper_gym.envs.indoor import IndoorEnv, WorldLayout, load_scenarios, sample_layout
@@ -47,6 +47,12 @@ def reference_scan(layout: WorldLayout, spec: LidarSpec) -> np.ndarray:
     return best
 
 
+# A beam that grazes a circle hits at proj - sqrt(disc) with disc near 0: float64 rounding of
+# ~1e-16 in disc becomes ~1e-8 m in the range (sqrt), so the two exact casts agree to 1e-6 m
+# (a micrometre) rather than to 1e-9 m everywhere.
+ATOL = 1e-6
+
+
 def cast(layout: WorldLayout, spec: LidarSpec) -> np.ndarray:
     cos, sin, params = beam_tables(spec)
     out = np.empty(spec.n_beams)
@@ -65,10 +71,14 @@ def test_scan_matches_brute_force_on_sampled_worlds(scenario: str) -> None:
         layout = sample_layout(scenarios.get(scenario), scenarios.robot, rng)
         # look from a few random free poses as well as the start pose
         layout.robot[2] = rng.uniform(-math.pi, math.pi)
-        np.testing.assert_allclose(cast(layout, spec), reference_scan(layout, spec), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cast(layout, spec), reference_scan(layout, spec), rtol=0, atol=ATOL)
 
 
 @settings(max_examples=200, deadline=None)
+@example(  # a beam tangent to the pillar (found by hypothesis)
+    x=1.0, y=1.0, th=2.220446049250313e-16, cx=0.0, cy=0.0, r=1.0, ax=0.0, ay=0.0, bx=0.0,
+    by=0.0, n_beams=1, fov=(-math.pi, math.pi),
+)
 @given(
     x=st.floats(0.5, 5.5), y=st.floats(0.5, 5.5), th=st.floats(-math.pi, math.pi),
     cx=st.floats(-1.0, 7.0), cy=st.floats(-1.0, 7.0), r=st.floats(0.05, 2.5),
@@ -87,7 +97,7 @@ def test_scan_matches_brute_force_for_any_geometry(x, y, th, cx, cy, r, ax, ay, 
         room=(6.0, 6.0), robot=(x, y, th), goal=(1.0, 1.0), segments=[((ax, ay), (bx, by))],
         pillars=[(cx, cy, r)], boxes=[((3.0, 3.0), (0.8, 0.5), 0.3)],
     )
-    np.testing.assert_allclose(cast(layout, spec), reference_scan(layout, spec), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cast(layout, spec), reference_scan(layout, spec), rtol=0, atol=ATOL)
 
 
 def test_known_distances_in_an_empty_room() -> None:
