@@ -22,6 +22,17 @@ def _budgets(text: str) -> int | list[int] | dict[str, int]:
         ) from None
 
 
+def _non_negative_float(text: str) -> float:
+    """A finite float >= 0 (the entropy coefficient)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value >= 0.0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
 def register(subparsers: Any) -> None:
     """Add ``msviper train``."""
     parser = subparsers.add_parser(
@@ -46,6 +57,12 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=100, help="end-of-stage evaluation episodes")
     parser.add_argument("--action-set", choices=["standard", "expanded"], default=None)
+    parser.add_argument(
+        "--ent-coef",
+        type=_non_negative_float,
+        default=None,
+        help="PPO entropy coefficient (default 0.01; 0 gives a sharper, more decisive expert)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(func=_run)
 
@@ -65,6 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         seed=args.seed,
         eval_episodes=args.eval_episodes,
         env_kwargs=env_kwargs,
+        ppo_kwargs={"ent_coef": args.ent_coef} if args.ent_coef is not None else None,
         progress=not args.no_progress,
     )
     for stage in result.manifest["stages"]:
