@@ -2,7 +2,7 @@
 
 Run them with ``python -m benchmarks [name ...] [options]`` (all of them when no name is given;
 ``python -m benchmarks --list`` names them). Options other than names (``--quick``) are passed on
-to every benchmark's ``main``. Each benchmark prints its figures beside the targets of DESIGN.md,
+to every benchmark's ``main``. Each benchmark prints its figures beside the project's targets,
 marked PASS or SHORT; none asserts a time.
 """
 

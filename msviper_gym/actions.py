@@ -1,4 +1,4 @@
-"""The motion-primitive action table shared by every navigation env (DESIGN.md §3).
+"""The motion-primitive action table shared by every navigation env.
 
 This is the paper's "Expanded Action Space 2": each action is a (linear, angular) pair given as
 fractions of the robot's maximum linear and angular speed. Negative angular means turning right

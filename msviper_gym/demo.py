@@ -1,4 +1,4 @@
-"""The main job (DESIGN.md §1, item 7): distil an expert with SSVIPER and MSVIPER, test, report.
+"""The main job: distil an expert with SSVIPER and MSVIPER, test, report.
 
 ::
 

@@ -2,7 +2,7 @@
 
 :func:`evaluate` runs ``n_episodes`` episodes (episode ``k`` reset with ``seed + k``, the same
 seeds for every policy, so two policies meet the same situations) and returns per-episode and
-summary metrics (DESIGN.md §4, from the authors' public env):
+summary metrics (as the authors' public env defines them):
 
 * **reward per timestep**: total reward / total steps over all episodes (Table I's measure);
 * **success / collision / timeout**: the env's ``info`` flags (``is_success``, ``collision``,

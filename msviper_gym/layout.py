@@ -1,4 +1,4 @@
-"""Machine-readable feature layouts (DESIGN.md §3 "Feature layout").
+"""Machine-readable feature layouts: what each entry of an observation vector is.
 
 A :class:`FeatureLayout` says, for every entry of a flat observation vector, what it is: a name,
 a group (``"grid"``, ``"goal"``, ``"prev_action"``, ``"imu"``, ``"elevation"``, … any string),

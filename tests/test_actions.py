@@ -1,4 +1,4 @@
-"""The shared motion-primitive table (DESIGN.md §3, the paper's Expanded Action Space 2)."""
+"""The shared motion-primitive table (the paper's Expanded Action Space 2)."""
 
 from __future__ import annotations
 

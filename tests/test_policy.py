@@ -1,4 +1,4 @@
-"""TreePolicy: a DecisionTree as a stable-baselines3 policy (DESIGN.md §1.5), and the benchmarks
+"""TreePolicy: a DecisionTree as a stable-baselines3 policy, and the benchmarks
 runner that measures it."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Registration of the envs listed in a registry file (DESIGN.md §3 "Registration")."""
+"""Registration of the envs listed in a registry file."""
 
 from __future__ import annotations
 

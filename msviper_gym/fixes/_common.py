@@ -57,8 +57,8 @@ def sector_sides(layout: FeatureLayout, group: str = "grid") -> NDArray[np.int64
     """Side of each sector by its centre angle: ``-1`` right (below 0), ``+1`` left, ``0`` ahead.
 
     Uses the sector angles recorded in the layout where the cells carry them, else the
-    convention of DESIGN.md §3 (sector 0 is the rightmost, sectors count counter-clockwise and
-    cover the field of view symmetrically).
+    project's grid convention (docs/architecture.md; sector 0 is the rightmost, sectors count
+    counter-clockwise and cover the field of view symmetrically).
     """
     n_sectors = layout.grid_shape(group)[2]
     try:

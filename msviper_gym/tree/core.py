@@ -1,7 +1,7 @@
 """The array-backed binary decision tree at the centre of msviper-gym.
 
 scikit-learn's ``Tree`` is immutable, and the paper's tree modifications need to grow, prune and
-re-label nodes, so we keep our own small structure (DESIGN.md §3): one row per node in parallel
+re-label nodes, so we keep our own small structure (docs/tree.md): one row per node in parallel
 numpy arrays.
 
 Conventions (the same as scikit-learn's, so a converted tree predicts exactly what

@@ -1,4 +1,4 @@
-"""The radial occupancy grid: lidar scan → binary cells (DESIGN.md §3 "Grid convention").
+"""The radial occupancy grid: lidar scan → binary cells (the grid convention below).
 
 Conventions
 -----------
