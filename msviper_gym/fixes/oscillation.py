@@ -10,8 +10,8 @@ window) and ``O_X`` (inside none), and the leaves with a non-empty ``O_C`` are f
 
 ``F_O`` is any callable ``F_O(states, actions) -> bool`` over the window's ``(k, n_features)``
 states and ``(k,)`` actions (``k <= L``: the first windows of an episode are shorter). The
-default, :class:`TurnReversal`, is the authors' 5-action rule (from their public env; the same rule as
-:func:`msviper_gym.evaluation.oscillation_mask`): the first two turns agree, the last two
+default, :class:`TurnReversal`, is the 5-action rule of the authors' public env (the same rule
+as :func:`msviper_gym.evaluation.oscillation_mask`): the first two turns agree, the last two
 agree, both non-zero and of opposite sign.
 
 Interpretation: in the paper's loop a state is added to ``O_X`` when the window ending at it
