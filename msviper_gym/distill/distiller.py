@@ -50,6 +50,10 @@ from msviper_gym.rollouts import (
     env_attr,
     env_horizon,
 )
+from msviper_gym.seeds import EVAL_BASE as _EVAL_BASE
+from msviper_gym.seeds import EVAL_SPAN as _EVAL_SPAN
+from msviper_gym.seeds import TRAIN_SPAN as _TRAIN_SPAN
+from msviper_gym.seeds import derive_seed
 
 __all__ = [
     "ROLLOUT_POLICIES",
@@ -67,21 +71,14 @@ SCENARIO_SUBSETS = ("all", "final")
 CRITERIA = ("gini", "entropy", "log_loss")
 
 # Seed streams (see derive_seed). Training episodes get seeds below _TRAIN_SPAN (+ M), evaluation
-# episodes at or above _EVAL_BASE, so the two never share an episode.
+# episodes at or above _EVAL_BASE, so the two never share an episode (msviper_gym.seeds).
 _STREAM_ROLLOUT, _STREAM_SAMPLE, _STREAM_CART, _STREAM_EVAL = 1, 2, 3, 4
-_TRAIN_SPAN = 2**30
-_EVAL_BASE = 2**31
 # Settings that do not change a run's result, so a resume may change them.
 _NOT_PINNED = ("verbose", "n_workers", "run_dir", "backend")
 
 
 class DistillerParamError(MsviperError, ValueError):
     """A Distiller setting with an invalid value."""
-
-
-def derive_seed(seed: int, *keys: int) -> int:
-    """A 32-bit seed derived from ``seed`` and integer ``keys`` (numpy ``SeedSequence``)."""
-    return int(np.random.SeedSequence([int(seed), *map(int, keys)]).generate_state(1, np.uint32)[0])
 
 
 def _choice(name: str, value: Any, valid: Sequence[str]) -> None:
@@ -374,7 +371,7 @@ class Distiller(BaseEstimator):
         dataset = AggregatedDataset(state.chunks if state else ())
         trees: list[Any] = list(state.trees) if state else []
         history: list[dict[str, Any]] = list(state.history) if state else []
-        eval_base = _EVAL_BASE + derive_seed(self.seed, _STREAM_EVAL) % (2**29)
+        eval_base = _EVAL_BASE + derive_seed(self.seed, _STREAM_EVAL) % _EVAL_SPAN
         trial_cache: dict[int, list[dict[str, Any]]] = {
             t: row["eval_trials"] for t, row in enumerate(history)
         }
