@@ -1,4 +1,4 @@
-"""Experts: the policies that distillation imitates and asks for labels (DESIGN.md §1, item 3).
+"""Experts: the policies that distillation imitates and asks for labels.
 
 An :class:`Expert` answers, for a batch of observations, which action it takes (:meth:`act`) and,
 where the underlying model allows it, how sure it is: normalised log-probabilities of every
@@ -13,24 +13,45 @@ every split of the distilled tree, is in readable units (metres, radians) rather
 >>> expert = load_expert("ppo_indoor.zip", vec_normalize="vecnormalize.pkl")  # doctest: +SKIP
 
 torch is imported only when an SB3 expert is built or used.
+
+Trust boundary
+--------------
+An SB3 ``.zip`` stores some entries of its ``data`` as pickled Python objects, and SB3's
+``VecNormalize.save`` writes a pickle: unpickling a file can run any code its author put in it.
+By default nothing from a file is unpickled. An expert is rebuilt from the zip's plain JSON
+entries (the policy's keyword arguments, the readable description of its spaces, or the env's
+spaces when given), a known SB3 policy class (``ActorCriticPolicy`` for PPO/A2C, ``DQNPolicy``
+for DQN) and the weights, which torch reads in its weights-only mode. VecNormalize statistics
+are read by an unpickler that builds only arrays and plain records of the known SB3 classes
+and refuses every other global. A file that needs more (a custom policy class, pickled
+``policy_kwargs``) is refused with an error naming ``trust=True`` (``--trust-pickle`` on the
+command line); pass it only for files you made or trust as you would trust code.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import pickle
+import re
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import (
+    MsviperError,
+    SpaceMismatchError,
+    short_repr,
+    unknown_name_message,
+)
 
 __all__ = [
     "ALGORITHMS",
@@ -39,6 +60,7 @@ __all__ = [
     "ExpertCapabilityError",
     "ExpertError",
     "ObsNormalizer",
+    "PickleTrustError",
     "SB3Expert",
     "SpaceMismatchError",
     "as_expert",
@@ -60,12 +82,83 @@ class ExpertError(MsviperError, ValueError):
     """An object cannot be used as an expert, or an expert file cannot be loaded."""
 
 
-class SpaceMismatchError(MsviperError, ValueError):
-    """The expert's observation or action space does not match the env's."""
-
-
 class ExpertCapabilityError(MsviperError, NotImplementedError):
     """The expert cannot give what was asked (log-probabilities or Q-values)."""
+
+
+class PickleTrustError(ExpertError):
+    """A file could be loaded only by unpickling it, which the caller has not allowed."""
+
+
+_TRUST_HINT = (
+    "unpickling runs code stored in the file; pass trust=True (on the command line "
+    "--trust-pickle) only for a file you trust as you would trust code"
+)
+
+
+# --------------------------------------------------------------------------- safe unpickling
+class _Record:
+    """What the safe VecNormalize reader builds instead of an SB3 or Gymnasium object: the
+    constructor arguments and the pickled state, nothing else (no class code runs)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.args = args
+        self.state: Any = kwargs or None
+
+    def __setstate__(self, state: Any) -> None:
+        self.state = state
+
+
+# Globals a file written by VecNormalize.save() refers to. numpy's array rebuilders are the real
+# ones (they build arrays from bytes, as torch's weights-only unpickler allows); every SB3 and
+# Gymnasium class becomes a _Record.
+_NUMPY_GLOBALS = {
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+}
+_RECORD_MODULES = (
+    "stable_baselines3.common.vec_env.vec_normalize",
+    "stable_baselines3.common.running_mean_std",
+)
+_RECORD_PACKAGES = ("gymnasium.spaces.", "numpy.random.")  # the spaces and their generators
+
+
+class _SafeUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) in _NUMPY_GLOBALS:
+            return super().find_class(module, name)
+        if module in _RECORD_MODULES or module.startswith(_RECORD_PACKAGES):
+            return _Record
+        raise PickleTrustError(
+            f"the file refers to {module}.{name}, which a VecNormalize statistics file does not "
+            f"contain; refusing to unpickle it: {_TRUST_HINT}"
+        )
+
+
+def _safe_vec_normalize(raw: bytes) -> Any:
+    """Read a ``VecNormalize.save()`` pickle without running code: a namespace with
+    ``obs_rms``, ``norm_obs``, ``clip_obs``, ``epsilon``."""
+    obj = _SafeUnpickler(io.BytesIO(raw)).load()
+    state = obj.state if isinstance(obj, _Record) else None
+    if not isinstance(state, dict):
+        raise ExpertError(f"expected a pickled VecNormalize, found {type(obj).__name__}")
+    rms = state.get("obs_rms")
+    if isinstance(rms, _Record) and isinstance(rms.state, dict):
+        rms = SimpleNamespace(**rms.state)
+    elif isinstance(rms, dict):  # dict observations: refused by the caller
+        pass
+    else:
+        raise ExpertError("the VecNormalize has no observation statistics (obs_rms)")
+    return SimpleNamespace(
+        obs_rms=rms,
+        norm_obs=state.get("norm_obs", True),
+        clip_obs=state.get("clip_obs", 10.0),
+        epsilon=state.get("epsilon", 1e-8),
+    )
 
 
 # --------------------------------------------------------------------------- normalisation
@@ -89,8 +182,12 @@ class ObsNormalizer:
         return out.astype(np.float32)
 
     @classmethod
-    def from_vec_normalize(cls, source: Any) -> ObsNormalizer | None:
+    def from_vec_normalize(cls, source: Any, *, trust: bool = False) -> ObsNormalizer | None:
         """Build from a ``VecNormalize`` object or the path of its saved statistics.
+
+        A file (SB3's ``VecNormalize.save`` writes a pickle) is read without running code: only
+        arrays and the known SB3/Gymnasium classes are rebuilt, as plain records. ``trust=True``
+        unpickles it as SB3 does, which runs whatever code the file holds.
 
         Returns ``None`` when the ``VecNormalize`` does not normalise observations
         (``norm_obs=False``).
@@ -100,9 +197,11 @@ class ObsNormalizer:
             if not path.is_file():
                 raise ExpertError(f"VecNormalize statistics file {str(path)!r} does not exist")
             try:
-                with path.open("rb") as fh:
-                    # SB3 saves VecNormalize with pickle (VecNormalize.save); this is that format.
-                    source = pickle.load(fh)
+                raw = path.read_bytes()
+                # SB3 saves VecNormalize with pickle (VecNormalize.save); this is that format.
+                source = pickle.loads(raw) if trust else _safe_vec_normalize(raw)
+            except PickleTrustError as exc:
+                raise PickleTrustError(f"{str(path)!r}: {exc}") from None
             except Exception as exc:
                 raise ExpertError(
                     f"cannot read VecNormalize statistics from {str(path)!r}: {exc}; expected a "
@@ -432,6 +531,7 @@ def as_expert(
     log_probs: Callable[[NDArray[Any]], ArrayLike] | None = None,
     q_values: Callable[[NDArray[Any]], ArrayLike] | None = None,
     algo: str | None = None,
+    trust: bool = False,
 ) -> Expert:
     """Turn ``obj`` into an :class:`Expert`.
 
@@ -442,6 +542,7 @@ def as_expert(
     ``vec_normalize`` is a ``VecNormalize`` (or the path of its saved statistics) the expert was
     trained behind; the expert then takes original observations and normalises them itself.
     ``observation_space``/``action_space``/``log_probs``/``q_values`` describe a callable.
+    ``trust=True`` allows unpickling the files (see the module's trust boundary).
     """
     if isinstance(obj, Expert):
         if vec_normalize is not None:
@@ -449,11 +550,16 @@ def as_expert(
                 "vec_normalize= cannot be added to an existing Expert; build it from the model"
             )
         return obj
-    normalizer = (
-        ObsNormalizer.from_vec_normalize(vec_normalize) if vec_normalize is not None else None
-    )
     if isinstance(obj, str | Path):
-        return load_expert(obj, algo=algo, vec_normalize=vec_normalize)
+        return load_expert(
+            obj, algo=algo, vec_normalize=vec_normalize, trust=trust,
+            observation_space=observation_space, action_space=action_space,
+        )
+    normalizer = (
+        ObsNormalizer.from_vec_normalize(vec_normalize, trust=trust)
+        if vec_normalize is not None
+        else None
+    )
     if _is_sb3_model(obj):
         return SB3Expert(obj.policy, algo=algo or type(obj).__name__, normalizer=normalizer)
     if _is_sb3_policy(obj):
@@ -473,20 +579,223 @@ def as_expert(
     )
 
 
+def _read_data(path: str | Path) -> dict[str, Any]:
+    """The JSON ``data`` entry of an SB3 ``.zip``, as plain JSON (nothing deserialised)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            raw = archive.read("data")
+    except zipfile.BadZipFile as exc:
+        raise ExpertError(
+            f"{str(path)!r} is a corrupt zip file ({exc}); expected a .zip written by "
+            "model.save()"
+        ) from None
+    except KeyError:
+        raise ExpertError(
+            f"{str(path)!r} is a zip file without a 'data' entry, so not a stable-baselines3 "
+            "model; expected a .zip written by model.save()"
+        ) from None
+    except (OSError, RuntimeError, ValueError) as exc:  # unreadable, encrypted, bad compression
+        raise ExpertError(f"cannot read {str(path)!r} as a zip file: {exc}") from None
+    try:
+        data = json.loads(raw)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ExpertError(
+            f"{str(path)!r}: the 'data' entry is not JSON ({type(exc).__name__}), so this is not "
+            "a stable-baselines3 model; expected a .zip written by model.save()"
+        ) from None
+    if not isinstance(data, dict):
+        raise ExpertError(f"{str(path)!r}: the 'data' entry is not a JSON object")
+    return data
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    line = text.splitlines()[0] if text else type(exc).__name__
+    return line if len(line) <= 300 else f"{line[:300]}... ({len(line)} chars)"
+
+
+def _is_serialized(item: Any) -> bool:
+    return isinstance(item, dict) and ":serialized:" in item
+
+
+# The policy classes the safe loader builds, by algorithm: (module, class) as SB3 records them.
+_SAFE_POLICIES = {
+    "PPO": ("stable_baselines3.common.policies", "ActorCriticPolicy"),
+    "A2C": ("stable_baselines3.common.policies", "ActorCriticPolicy"),
+    "DQN": ("stable_baselines3.dqn.policies", "DQNPolicy"),
+}
+
+
+def _refuse(path: Path, what: str) -> PickleTrustError:
+    return PickleTrustError(f"cannot load {str(path)!r} without unpickling: {what}; {_TRUST_HINT}")
+
+
+# Classes a policy_kwargs entry may name (SB3 pickles the whole dict when one is a class, and
+# records each entry's ``str``): torch's activations and optimizers, SB3's feature extractors.
+_KWARG_CLASS_MODULES = (
+    "torch.nn.modules.activation",
+    "torch.optim.",
+    "stable_baselines3.common.torch_layers",
+)
+_CLASS_REPR = re.compile(r"<class '([\w.]+)\.(\w+)'>")
+
+
+def _known_class(text: str) -> type | None:
+    import importlib
+
+    match = _CLASS_REPR.fullmatch(text)
+    if match is None:
+        return None
+    module, name = match.groups()
+    if not any(module == m or module.startswith(m) for m in _KWARG_CLASS_MODULES):
+        return None
+    try:
+        obj = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError):
+        return None
+    return obj if isinstance(obj, type) else None
+
+
+def _readable_kwargs(path: Path, item: Any) -> dict[str, Any]:
+    """``policy_kwargs`` from ``data`` without unpickling: plain JSON, or a pickled dict whose
+    entries are JSON values or known torch/SB3 classes (rebuilt from their recorded names)."""
+    if item is None:
+        return {}
+    if not _is_serialized(item):
+        if not isinstance(item, dict):
+            raise _refuse(path, f"its policy_kwargs are {short_repr(item)}, not a dict")
+        return item
+    if item.get(":type:") != "<class 'dict'>":
+        raise _refuse(path, f"its policy_kwargs are a pickled {item.get(':type:')}")
+    kwargs: dict[str, Any] = {}
+    for key, value in item.items():
+        if key.startswith(":"):
+            continue
+        if isinstance(value, str) and value.startswith("<"):
+            cls = _known_class(value)
+            if cls is None:
+                raise _refuse(
+                    path, f"its policy_kwargs[{key!r}] is {short_repr(value)}, not a torch "
+                    "activation or optimizer or an SB3 feature extractor"
+                )
+            value = cls
+        kwargs[key] = value
+    return kwargs
+
+
+def _recorded_class(item: Any) -> tuple[str, str]:
+    """(module, class name) of a class SB3 recorded in ``data`` (from its readable fields)."""
+    if not isinstance(item, dict):
+        return "?", "?"
+    module = str(item.get("__module__", "?"))
+    match = re.match(r"<function ([\w.<>]+)\.__init__ ", str(item.get("__init__", "")))
+    return module, match.group(1).rsplit(".", 1)[-1] if match else "?"
+
+
+def _parse_bounds(text: Any, shape: tuple[int, ...]) -> NDArray[np.float64] | None:
+    """Box bounds from their printed form in ``data`` (``None`` when elided or unreadable)."""
+    if not isinstance(text, str) or "..." in text:
+        return None
+    try:
+        values = np.array(text.replace("[", " ").replace("]", " ").split(), dtype=np.float64)
+    except ValueError:
+        return None
+    return values.reshape(shape) if values.size == int(np.prod(shape)) else None
+
+
+def _recorded_spaces(
+    path: Path, data: dict[str, Any]
+) -> tuple[spaces.Box, spaces.Discrete]:
+    """The observation and action spaces described (readably) in ``data``."""
+    obs, act = data.get("observation_space"), data.get("action_space")
+    if not isinstance(obs, dict) or "Box" not in str(obs.get(":type:", "")):
+        raise _refuse(path, f"its observation space is {short_repr(obs)}, not a Box")
+    if not isinstance(act, dict) or "Discrete" not in str(act.get(":type:", "")):
+        raise _refuse(path, f"its action space is {short_repr(act)}, not Discrete")
+    try:
+        shape = tuple(int(v) for v in obs["_shape"])
+        dtype = np.dtype(str(obs.get("dtype", "float32")))
+        n, start = int(act["n"]), int(act.get("start", 0))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _refuse(path, f"its spaces are not described readably ({exc})") from None
+    low, high = _parse_bounds(obs.get("low"), shape), _parse_bounds(obs.get("high"), shape)
+    if low is None or high is None:  # the bounds were elided: the widest the dtype allows
+        info = np.finfo(dtype) if np.issubdtype(dtype, np.floating) else np.iinfo(dtype)
+        wide = np.inf if np.issubdtype(dtype, np.floating) else None
+        low = np.full(shape, -wide if wide else info.min)
+        high = np.full(shape, wide if wide else info.max)
+    box = spaces.Box(low=low.astype(dtype), high=high.astype(dtype), shape=shape, dtype=dtype)
+    return box, spaces.Discrete(n, start=start)
+
+
+def _safe_load_policy(
+    path: Path,
+    algo: str,
+    data: dict[str, Any],
+    device: str,
+    observation_space: spaces.Space[Any] | None,
+    action_space: spaces.Space[Any] | None,
+) -> Any:
+    """Rebuild the SB3 policy of ``path`` from plain JSON, the spaces and the weights only."""
+    import torch
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    module, cls_name = _SAFE_POLICIES[algo]
+    if _recorded_class(data.get("policy_class")) != (module, cls_name):
+        found = ".".join(_recorded_class(data.get("policy_class")))
+        raise _refuse(path, f"its policy class is {found}, not SB3's {cls_name} for {algo}")
+    kwargs = _readable_kwargs(path, data.get("policy_kwargs", {}))
+    obs_space, act_space = _recorded_spaces(path, data)
+    if observation_space is not None:
+        if getattr(observation_space, "shape", None) != obs_space.shape:
+            raise SpaceMismatchError(
+                f"{str(path)!r} expects observations of shape {obs_space.shape}, the env gives "
+                f"{getattr(observation_space, 'shape', None)}"
+            )
+        obs_space = observation_space  # type: ignore[assignment]
+    if action_space is not None:
+        if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != act_space.n:
+            raise SpaceMismatchError(
+                f"{str(path)!r} has {act_space.n} actions, the env's action space is "
+                f"{short_repr(action_space)}"
+            )
+        act_space = action_space
+    # Every pickled entry is replaced by None before SB3 reads the file: none is deserialised.
+    blocked = {key: None for key, item in data.items() if _is_serialized(item)}
+    try:
+        _, params, _ = load_from_zip_file(path, custom_objects=blocked, device=device)
+    except Exception as exc:  # torch's weights-only refusal, a broken .pth
+        raise ExpertError(
+            f"cannot read the weights of {str(path)!r} safely: {_first_line(exc)}"
+            + (f"; {_TRUST_HINT}" if "weights_only" in str(exc) else "")
+        ) from None
+    if "policy" not in params:
+        raise ExpertError(f"{str(path)!r} has no policy weights (policy.pth)")
+    if algo == "DQN":
+        from stable_baselines3.dqn.policies import DQNPolicy as policy_cls
+    else:
+        from stable_baselines3.common.policies import ActorCriticPolicy as policy_cls
+        kwargs = {"use_sde": bool(data.get("use_sde", False)), **kwargs}
+    try:
+        policy = policy_cls(obs_space, act_space, lambda _: 0.0, **kwargs)
+        policy.load_state_dict(params["policy"])
+    except Exception as exc:
+        raise ExpertError(
+            f"cannot rebuild the {algo} policy of {str(path)!r} from its policy_kwargs "
+            f"{short_repr(kwargs)} and weights: {_first_line(exc)}"
+        ) from None
+    policy.to(torch.device(device))
+    policy.set_training_mode(False)
+    return policy
+
+
 def detect_algorithm(path: str | Path) -> str | None:
     """Guess the SB3 algorithm of a saved ``.zip`` from its ``data`` entry (``None`` if unsure).
 
     DQN is recognised by its policy module (``stable_baselines3.dqn``); PPO and A2C share
     ``ActorCriticPolicy`` and are told apart by PPO-only hyper-parameters (``clip_range``).
     """
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except (KeyError, zipfile.BadZipFile, json.JSONDecodeError, OSError) as exc:
-        raise ExpertError(
-            f"{str(path)!r} is not a stable-baselines3 model file ({exc}); expected a .zip written "
-            "by model.save()"
-        ) from exc
+    data = _read_data(path)
     policy_class = data.get("policy_class", {})
     module = policy_class.get("__module__", "") if isinstance(policy_class, dict) else ""
     if ".dqn" in module:
@@ -499,13 +808,26 @@ def detect_algorithm(path: str | Path) -> str | None:
 
 
 def load_expert(
-    path: str | Path, algo: str | None = None, *, vec_normalize: Any = None, device: str = "cpu"
+    path: str | Path,
+    algo: str | None = None,
+    *,
+    vec_normalize: Any = None,
+    device: str = "cpu",
+    trust: bool = False,
+    observation_space: spaces.Space[Any] | None = None,
+    action_space: spaces.Space[Any] | None = None,
 ) -> Expert:
-    """Load an SB3 model ``.zip`` as an :class:`Expert`.
+    """Load an SB3 model ``.zip`` as an :class:`Expert`, without unpickling anything.
 
     ``algo`` (``"PPO"``, ``"A2C"``, ``"DQN"``, any case) is detected from the file when omitted;
     when detection is unsure each algorithm is tried in turn. ``vec_normalize`` is a
     ``VecNormalize`` or the path of its saved statistics.
+
+    By default the policy is rebuilt from the zip's JSON entries, SB3's own policy class and the
+    weights (read by torch in weights-only mode); ``observation_space``/``action_space`` (the
+    env's) are used instead of the spaces the file describes. A file that cannot be loaded that
+    way (a custom policy class, pickled ``policy_kwargs``) raises :class:`PickleTrustError`;
+    ``trust=True`` loads it with SB3's ``load``, which unpickles it and so runs any code it holds.
     """
     path = Path(path)
     if not path.is_file():
@@ -513,14 +835,30 @@ def load_expert(
     if algo is not None:
         upper = algo.upper()
         if upper not in ALGORITHMS:
-            raise ExpertError(
-                f"unknown algorithm {algo!r}; expected one of {list(ALGORITHMS)}."
-                + did_you_mean(upper, ALGORITHMS)
-            )
+            raise ExpertError(unknown_name_message("algorithm", algo, ALGORITHMS))
         candidates: tuple[str, ...] = (upper,)
     else:
         detected = detect_algorithm(path)
         candidates = (detected,) if detected else ALGORITHMS
+    normalizer = (
+        ObsNormalizer.from_vec_normalize(vec_normalize, trust=trust)
+        if vec_normalize is not None
+        else None
+    )
+    if not trust:
+        data = _read_data(path)
+        if len(candidates) > 1:  # not recognised: the policy class decides, when it is SB3's
+            recorded = _recorded_class(data.get("policy_class"))
+            candidates = tuple(a for a in candidates if _SAFE_POLICIES[a] == recorded)[:1]
+            if not candidates:
+                raise _refuse(
+                    path, f"its policy class {'.'.join(recorded)} is not one of SB3's PPO, A2C "
+                    "or DQN policies"
+                )
+        policy = _safe_load_policy(
+            path, candidates[0], data, device, observation_space, action_space
+        )
+        return SB3Expert(policy, algo=candidates[0], normalizer=normalizer)
     import stable_baselines3
 
     errors = []
@@ -531,20 +869,39 @@ def load_expert(
         except Exception as exc:  # try the next algorithm, report all failures at the end
             errors.append(f"{name}: {exc}")
             continue
-        return as_expert(model, vec_normalize=vec_normalize, algo=name)
+        return SB3Expert(model.policy, algo=name, normalizer=normalizer)
     raise ExpertError(
         f"cannot load {str(path)!r} as any of {list(candidates)}: " + "; ".join(errors)
     )
 
 
-def load_policy(path: str | Path, *, vec_normalize: Any = None) -> Any:
+def _looks_like_zip(path: Path) -> bool:
+    """A zip by name or by its first bytes (a truncated zip is still one, only corrupt)."""
+    if path.suffix.lower() == ".zip" or zipfile.is_zipfile(path):
+        return True
+    with path.open("rb") as fh:
+        return fh.read(2) == b"PK"
+
+
+def load_policy(
+    path: str | Path,
+    *,
+    vec_normalize: Any = None,
+    trust: bool = False,
+    observation_space: spaces.Space[Any] | None = None,
+    action_space: spaces.Space[Any] | None = None,
+) -> Any:
     """Load a policy file: a tree ``.json`` (a :class:`~msviper_gym.tree.DecisionTree`, which
-    acts as a student) or an SB3 ``.zip`` (an :class:`Expert`)."""
+    acts as a student) or an SB3 ``.zip`` (an :class:`Expert`, loaded as :func:`load_expert`
+    does: nothing unpickled unless ``trust=True``)."""
     p = Path(path)
     if not p.is_file():
         raise ExpertError(f"no such policy file: {str(p)!r}; expected a tree .json or an SB3 .zip")
-    if zipfile.is_zipfile(p):
-        return load_expert(p, vec_normalize=vec_normalize)
+    if _looks_like_zip(p):
+        return load_expert(
+            p, vec_normalize=vec_normalize, trust=trust,
+            observation_space=observation_space, action_space=action_space,
+        )
     if vec_normalize is not None:
         raise ExpertError("vec_normalize applies to SB3 .zip policies, not to trees")
     from msviper_gym.tree import DecisionTree

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
 import pickle
 import zipfile
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -13,11 +16,14 @@ from msviper_gym.experts import (
     CallableExpert,
     ExpertCapabilityError,
     ExpertError,
+    ObsNormalizer,
+    PickleTrustError,
     SB3Expert,
     SpaceMismatchError,
     as_expert,
     detect_algorithm,
     load_expert,
+    load_policy,
 )
 from msviper_gym.rollouts import GymEnvFactory, collect
 
@@ -186,12 +192,12 @@ def test_load_expert_reports_missing_and_foreign_files(tmp_path) -> None:
         load_expert(tmp_path / "nope.zip")
     bad = tmp_path / "bad.zip"
     bad.write_text("not a zip")
-    with pytest.raises(ExpertError, match="not a stable-baselines3 model file"):
+    with pytest.raises(ExpertError, match="is a corrupt zip file"):
         load_expert(bad)
     other = tmp_path / "other.zip"
     with zipfile.ZipFile(other, "w") as z:
         z.writestr("hello.txt", "hi")
-    with pytest.raises(ExpertError, match="not a stable-baselines3 model file"):
+    with pytest.raises(ExpertError, match="without a 'data' entry, so not a stable-baselines3"):
         load_expert(other)
 
 
@@ -280,3 +286,172 @@ def test_distiller_refuses_a_mismatched_expert(models: dict, tmp_path) -> None:
     with pytest.raises(SpaceMismatchError, match=r"\(6,\)"):
         distiller.fit(models["ppo"], env_id="Acrobot-v1")
     assert not (tmp_path / "run" / "config.json").exists()
+
+
+# ---------------------------------------------------------------------------- trust boundary
+class _Payload:
+    """Unpickling this writes a marker file: the stand-in for a hostile file's code."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path(self.marker).write_text, ("pwned",))
+
+
+def _with_payload(source: Path, target: Path, marker: Path, key: str = "policy_class") -> Path:
+    """Copy an SB3 zip, replacing the pickled bytes of ``data[key]`` by the payload."""
+    import base64
+
+    import cloudpickle
+
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            raw = zin.read(item.filename)
+            if item.filename == "data":
+                data = json.loads(raw)
+                blob = base64.b64encode(cloudpickle.dumps(_Payload(str(marker)))).decode()
+                entry = data[key] if isinstance(data.get(key), dict) else {}
+                data[key] = {**entry, ":serialized:": blob}
+                raw = json.dumps(data).encode()
+            zout.writestr(item, raw)
+    return target
+
+
+@pytest.mark.parametrize("key", ["policy_class", "observation_space", "lr_schedule"])
+def test_a_payload_in_an_expert_zip_does_not_run_by_default(
+    models: dict, tmp_path: Path, key: str
+) -> None:
+    marker = tmp_path / "marker"
+    hostile = _with_payload(models["ppo_zip"], tmp_path / "hostile.zip", marker, key)
+    expert = load_expert(hostile)  # every pickled entry is skipped: the file still loads
+    assert not marker.exists()
+    obs = cartpole_obs(30)
+    np.testing.assert_array_equal(expert.act(obs), as_expert(models["ppo"]).act(obs))
+    load_policy(hostile)
+    as_expert(hostile)
+    assert not marker.exists()
+    # Opting in is what runs it (SB3's own load unpickles every entry; the payload's result is
+    # no policy class, so loading may then fail).
+    with contextlib.suppress(ExpertError):
+        load_expert(hostile, trust=True)
+    assert marker.read_text() == "pwned"
+
+
+def test_a_custom_policy_class_needs_trust_and_the_error_names_it(tmp_path: Path) -> None:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    class MyPolicy(ActorCriticPolicy):
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+
+    model = PPO(MyPolicy, "CartPole-v1", n_steps=16, batch_size=16, seed=0, device="cpu")
+    model.save(tmp_path / "custom.zip")
+    with pytest.raises(PickleTrustError, match=r"policy class .*MyPolicy.*--trust-pickle"):
+        load_expert(tmp_path / "custom.zip")
+    # Known torch classes in policy_kwargs are rebuilt from their names; others are refused.
+    relu = PPO(
+        "MlpPolicy", "CartPole-v1", n_steps=16, batch_size=16, seed=0, device="cpu",
+        policy_kwargs={"activation_fn": torch.nn.ReLU, "net_arch": [8]},
+    )
+    relu.save(tmp_path / "relu.zip")
+    obs = cartpole_obs(40)
+    safe = load_expert(tmp_path / "relu.zip")
+    np.testing.assert_array_equal(safe.act(obs), as_expert(relu).act(obs))
+    assert safe.fingerprint() == as_expert(relu).fingerprint()
+
+    class MyActivation(torch.nn.ReLU):
+        pass
+
+    custom = PPO(
+        "MlpPolicy", "CartPole-v1", n_steps=16, batch_size=16, seed=0, device="cpu",
+        policy_kwargs={"activation_fn": MyActivation},
+    )
+    custom.save(tmp_path / "custom_act.zip")
+    with pytest.raises(PickleTrustError, match=r"policy_kwargs\['activation_fn'\].*trust=True"):
+        load_expert(tmp_path / "custom_act.zip")
+    assert load_expert(tmp_path / "custom_act.zip", trust=True).algo == "PPO"
+
+
+def test_safe_loading_gives_the_same_expert_as_sb3s_load(models: dict) -> None:
+    obs = cartpole_obs(80, seed=2)
+    for name in ("ppo", "a2c", "dqn"):
+        safe = load_expert(models[f"{name}_zip"])
+        trusted = load_expert(models[f"{name}_zip"], trust=True)
+        assert safe.fingerprint() == trusted.fingerprint()
+        np.testing.assert_array_equal(safe.act(obs), trusted.act(obs))
+
+
+def test_the_shipped_expert_loads_without_unpickling(monkeypatch: pytest.MonkeyPatch) -> None:
+    import cloudpickle
+
+    from msviper_gym.resources import expert_path
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("unpickled")
+
+    monkeypatch.setattr(cloudpickle, "loads", refuse)
+    monkeypatch.setattr(pickle, "loads", refuse)
+    expert = load_expert(expert_path("indoor"))
+    assert expert.algo == "PPO" and expert.observation_space.shape == (213,)
+
+
+def test_a_payload_in_vecnormalize_statistics_does_not_run(
+    normalized: dict, models: dict, tmp_path: Path
+) -> None:
+    marker = tmp_path / "marker"
+    hostile = tmp_path / "vecnormalize.pkl"
+    hostile.write_bytes(pickle.dumps(_Payload(str(marker))))
+    with pytest.raises(PickleTrustError, match=r"refusing to unpickle.*--trust-pickle"):
+        as_expert(models["ppo"], vec_normalize=hostile)
+    with pytest.raises(PickleTrustError):
+        load_expert(normalized["zip"], vec_normalize=hostile)
+    assert not marker.exists()
+    with pytest.raises(ExpertError):  # trusted: the code runs, then it is no VecNormalize
+        as_expert(models["ppo"], vec_normalize=hostile, trust=True)
+    assert marker.exists()
+    # real statistics read safely equal what pickle gives
+    safe = ObsNormalizer.from_vec_normalize(normalized["stats"])
+    trusted = ObsNormalizer.from_vec_normalize(normalized["stats"], trust=True)
+    assert safe.fingerprint() == trusted.fingerprint()
+
+
+def test_cli_commands_refuse_a_payload_and_name_the_flag(
+    models: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from msviper_gym.cli import main
+
+    marker = tmp_path / "marker"
+    stats = tmp_path / "vn.pkl"
+    stats.write_bytes(pickle.dumps(_Payload(str(marker))))
+    out = tmp_path / "run"
+    args = ["distill", "--env", "CartPole-v1", "--expert", str(models["ppo_zip"]), "--out",
+            str(out), "--vecnormalize", str(stats), "--quiet"]
+    assert main(args) == 1
+    assert "--trust-pickle" in capsys.readouterr().err
+    assert main(["evaluate", str(models["ppo_zip"]), "--env", "CartPole-v1", "--episodes", "1",
+                 "--vecnormalize", str(stats)]) == 1
+    err = capsys.readouterr().err
+    assert "--trust-pickle" in err and len(err.splitlines()) == 1
+    assert not marker.exists()
+    hostile = _with_payload(models["ppo_zip"], tmp_path / "hostile.zip", marker)
+    assert main(["evaluate", str(hostile), "--env", "CartPole-v1", "--episodes", "1"]) == 0
+    assert not marker.exists()
+
+
+def test_evaluate_of_a_corrupt_zip_says_corrupt_zip(
+    models: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from msviper_gym.cli import main
+
+    broken = tmp_path / "broken.zip"
+    broken.write_bytes(models["ppo_zip"].read_bytes()[:5000])
+    assert main(["evaluate", str(broken), "--env", "CartPole-v1", "--episodes", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "corrupt zip" in err and "UTF-8" not in err
+    renamed = tmp_path / "policy.bin"
+    renamed.write_bytes(models["ppo_zip"].read_bytes()[:5000])
+    with pytest.raises(ExpertError, match="corrupt zip"):
+        load_policy(renamed)

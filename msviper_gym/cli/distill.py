@@ -6,14 +6,19 @@
                     [--scenarios a,b,c] [--n-iter N] [--trajectories M] [--length L]
                     [--sample-size NS] [--eval-episodes K] [--max-depth D]
                     [--backend inprocess|process|ray] [--workers W] [--seed S] [--resume]
-                    [--vecnormalize PKL] [--expert-algo PPO|A2C|DQN] [--quiet]
+                    [--vecnormalize PKL] [--expert-algo PPO|A2C|DQN] [--trust-pickle] [--quiet]
     msviper evaluate POLICY --env ID [--scenario S] [--episodes K] [--seed S] [--json OUT]
-                    [--max-steps T] [--vecnormalize PKL] [--backend ...] [--workers W]
+                    [--max-steps T] [--vecnormalize PKL] [--trust-pickle] [--backend ...]
+                    [--workers W]
 
 ``distill`` writes its run directory to ``--out`` (every iteration's samples and tree, the
 history, ``best_tree.json``); ``--resume`` continues a killed run there. ``evaluate`` takes a tree
 JSON file or an SB3 ``.zip`` and prints reward per timestep, success, collision, timeout,
 episode time, freezing and oscillation rates; ``--json`` writes them with every episode.
+
+Expert ``.zip`` and ``--vecnormalize`` files are read without unpickling anything (see
+:mod:`msviper_gym.experts`); ``--trust-pickle`` lets SB3 unpickle them, which runs any code the
+file holds: use it only for files you trust as you would trust code.
 """
 
 from __future__ import annotations
@@ -30,6 +35,14 @@ __all__ = ["CliDistillError", "register"]
 
 # The names of msviper_gym.distill.PRESETS (kept here so building the parser stays light).
 PRESET_NAMES = ("msviper", "ssviper", "viper", "bc")
+
+
+#: Help of ``--trust-pickle`` (shared by every command that reads an expert file).
+TRUST_HELP = (
+    "allow unpickling the expert .zip and --vecnormalize files, which runs any code they hold; "
+    "by default they are read without unpickling (JSON, weights-only torch, arrays), which "
+    "loads SB3's own PPO/A2C/DQN policies; use this only for files you trust as code"
+)
 
 
 class CliDistillError(MsviperError, ValueError):
@@ -93,7 +106,12 @@ def _run_distill(args: argparse.Namespace) -> int:
         if value is not None:
             overrides[key] = value
     distiller = make_distiller(args.algo, **overrides)
-    expert = load_expert(args.expert, algo=args.expert_algo, vec_normalize=args.vecnormalize)
+    expert = load_expert(
+        args.expert,
+        algo=args.expert_algo,
+        vec_normalize=args.vecnormalize,
+        trust=args.trust_pickle,
+    )
     distiller.fit(expert, env_id=args.env, resume=args.resume)
 
     best = distiller.history_[distiller.best_index_]
@@ -134,7 +152,7 @@ def _run_evaluate(args: argparse.Namespace) -> int:
         _check_output_file(args.json)
     from msviper_gym.experts import load_policy
 
-    policy = load_policy(args.policy, vec_normalize=args.vecnormalize)
+    policy = load_policy(args.policy, vec_normalize=args.vecnormalize, trust=args.trust_pickle)
     result = evaluate(
         policy,
         GymEnvFactory(args.env),
@@ -202,6 +220,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--vecnormalize", help="VecNormalize statistics the expert was trained with")
     p.add_argument("--expert-algo", help="PPO, A2C or DQN (default: detected from the zip)")
+    p.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_run_distill)
 
@@ -218,6 +237,7 @@ def register(subparsers: Any) -> None:
     e.add_argument("--max-steps", type=int, help="step cap (default: the env's horizon)")
     e.add_argument("--json", help="write the metrics and every episode to this JSON file")
     e.add_argument("--vecnormalize", help="VecNormalize statistics of an SB3 policy")
+    e.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     e.add_argument("--backend", choices=list(BACKENDS), default="inprocess")
     e.add_argument("--workers", type=int)
     e.set_defaults(func=_run_evaluate)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 
 __all__ = ["CliEnvsError", "register", "rollout_frames", "write_frames"]
 
@@ -43,6 +43,12 @@ def register(subparsers: Any) -> None:
     show.add_argument("--scenario", default=None, help="scenario name (default: the env's)")
     show.add_argument(
         "--policy", default=None, help="a tree .json or an SB3 .zip (default: random actions)"
+    )
+    show.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="allow unpickling an SB3 --policy .zip, which runs any code it holds (by default it "
+        "is read without unpickling); only for files you trust as code",
     )
     show.add_argument("--seed", type=int, default=0)
     show.add_argument("--steps", type=int, default=300, help="at most this many steps (300)")
@@ -152,8 +158,7 @@ def write_frames(frames: list[np.ndarray], path: str | os.PathLike[str], *, fps:
     path = Path(path)
     if path.suffix.lower() not in _FORMATS:
         raise CliEnvsError(
-            f"output must end in one of {list(_FORMATS)}, got {str(path)!r}"
-            + did_you_mean(path.suffix, _FORMATS)
+            unknown_name_message("output suffix", path.suffix, _FORMATS, context=f"(of {str(path)!r})")
         )
     if not frames:
         raise CliEnvsError("the env rendered no frames (is rgb_array rendering supported?)")
@@ -192,23 +197,34 @@ def write_frames(frames: list[np.ndarray], path: str | os.PathLike[str], *, fps:
     return path
 
 
+def _check_writable(path: Path) -> None:
+    """Fail in one line, before any work, when ``path`` cannot be written."""
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise CliEnvsError(f"--out {str(path)!r} is a folder; expected a .gif or .png file name")
+    if not folder.is_dir():
+        raise CliEnvsError(f"--out {str(path)!r}: folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK) or (
+        path.exists() and not os.access(path, os.W_OK)
+    ):
+        raise CliEnvsError(f"--out {str(path)!r}: not writable")
+
+
 def _run_show(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     if args.env not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("MSViper/"))
-        raise CliEnvsError(
-            f"unknown env id {args.env!r}; msviper-gym registers {known}."
-            + did_you_mean(args.env, known)
-        )
+        raise CliEnvsError(unknown_name_message("env id", args.env, known))
     out = Path(args.out)
     if out.suffix.lower() not in _FORMATS:
         raise CliEnvsError(f"--out must end in .gif or .png, got {args.out!r}")
+    _check_writable(out)  # before the episode is run, not after
     policy = None
     if args.policy is not None:
         from msviper_gym.experts import load_policy
 
-        policy = load_policy(args.policy)
+        policy = load_policy(args.policy, trust=args.trust_pickle)
     frames, info = rollout_frames(
         args.env,
         scenario=args.scenario,
