@@ -1,21 +1,26 @@
-"""Episode metrics of a navigation policy: reward, success, collision, freezing, oscillation.
+"""The evaluation runner: run a policy on chosen seeds and keep one row per episode.
 
-:func:`evaluate` runs ``n_episodes`` episodes (episode ``k`` reset with ``seed + k``, the same
-seeds for every policy, so two policies meet the same situations) and returns per-episode and
-summary metrics (as the authors' public env defines them):
+Every measurement of a policy in msviper-gym goes through :func:`evaluate_trials` (or its
+one-scenario form :func:`evaluate`): the distiller's selection of the best tree, a fix's
+before/after, the demo and the experiments, and the trajectories drawn in reports. One call
 
-* **reward per timestep**: total reward / total steps over all episodes (Table I's measure);
-* **success / collision / timeout**: the env's ``info`` flags (``is_success``, ``collision``,
-  ``timeout``) at the end of the episode; timeout falls back to truncation when the env has no
-  ``timeout`` flag;
-* **freezing**: an episode that timed out without success or collision;
-* **oscillation**: a 5-action window oscillates when its first two turns agree, its last two
-  agree, and the two pairs are non-zero and of opposite sign; the rate is the share of timesteps
-  inside an oscillating window. Turns are the angular fractions of the env's ``action_table``;
-  without one the metric is ``None``;
-* **mean |Δω|**: mean absolute change of angular velocity between steps, from the env's
-  ``info["executed_velocity"]`` when it reports it, else from the action table's fractions;
-* **episode time**: steps × ``dt`` (seconds) when the env has ``dt``, else steps.
+* runs one or several scenarios: a *trial* is one episode, ``(index, scenario, seed)``
+  (:class:`Trial`); :func:`trials_of` makes them for one scenario and explicit seeds,
+  :func:`round_robin` deals trial ``k`` to scenario ``k mod S`` with seed ``base + k // S``;
+* runs them on a shared :class:`~msviper_gym.rollouts.RolloutEngine` (in-process, process or
+  Ray backend; the results do not depend on which), one engine call per scenario and run of
+  consecutive seeds;
+* reads what it needs about the env from an :class:`~msviper_gym.rollouts.EnvInfo` (action
+  table, horizon) given by the caller, or probes the env once;
+* keeps, besides every episode's row (:func:`~msviper_gym.metrics.episode_metrics`), the
+  recorded episodes themselves (actions, rewards, flags, executed ω; with ``record``, also the
+  observations, the executed velocities and, where the env exposes its world, the positions),
+  so nothing re-runs the same seeds to look at an episode;
+* summarises the rows with :func:`~msviper_gym.metrics.summarize`, a pure function.
+
+Episode ``k`` of ``evaluate(..., n_episodes, seed)`` is reset with ``seed + k``, the same seeds
+for every policy, so two policies meet the same situations. The metric definitions are in
+:mod:`msviper_gym.metrics` (re-exported here).
 
 We run our own loop (the rollout engine) rather than SB3's ``evaluate_policy``: it needs to
 reseed every episode (``evaluate_policy`` seeds once and lets the VecEnv autoreset), to read
@@ -25,153 +30,118 @@ sub-env finished when), and to run on the process and Ray backends.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.metrics import (
+    DEFAULT_GAMMA,
+    OSCILLATION_WINDOW,
+    MetricError,
+    angular_fractions,
+    episode_metrics,
+    oscillation_mask,
+    summarize,
+    vibration_features,
+    vibration_of_states,
+)
 from msviper_gym.rollouts import (
+    EnvInfo,
     Episode,
     RolloutEngine,
+    StepRecording,
     as_actor,
     as_env_factory,
-    env_attr,
-    env_horizon,
+    probe_env,
+    world_snapshot,
 )
 
 __all__ = [
+    "OSCILLATION_WINDOW",
+    "RECORDINGS",
+    "EvaluationError",
     "EvaluationResult",
+    "Trial",
     "angular_fractions",
     "episode_metrics",
     "evaluate",
+    "evaluate_trials",
+    "measure",
+    "measure_episodes",
     "oscillation_mask",
+    "round_robin",
     "summarize",
+    "trials_of",
 ]
 
-OSCILLATION_WINDOW = 5
-_DEFAULT_MAX_STEPS = 1000
+#: What ``record=`` may ask for beyond actions, rewards, flags and executed ω.
+RECORDINGS = ("obs", "velocity", "positions")
 
 
-def oscillation_mask(angular: NDArray[Any]) -> NDArray[np.bool_]:
-    """Mark the timesteps inside oscillating 5-action windows.
-
-    Window ``t..t+4`` oscillates when ``sign(w[t]) == sign(w[t+1]) != 0``,
-    ``sign(w[t+3]) == sign(w[t+4]) != 0`` and ``sign(w[t]) == -sign(w[t+3])``; every step of
-    such a window is marked.
-    """
-    w = np.sign(np.asarray(angular, dtype=np.float64))
-    n = w.shape[0]
-    mask = np.zeros(n, dtype=bool)
-    if n < OSCILLATION_WINDOW:
-        return mask
-    a, b, d, e = w[:-4], w[1:-3], w[3:-1], w[4:]
-    hits = (a != 0) & (a == b) & (d != 0) & (d == e) & (a == -d)
-    for start in np.flatnonzero(hits):
-        mask[start : start + OSCILLATION_WINDOW] = True
-    return mask
+class EvaluationError(MsviperError, ValueError):
+    """An evaluation that cannot run as asked (no trials, an unknown recording...)."""
 
 
-def angular_fractions(action_table: Any) -> NDArray[np.float64] | None:
-    """Angular speed fraction per action id from an env's ``action_table`` (``None`` if absent).
+# --------------------------------------------------------------------------- trials
+@dataclass(frozen=True)
+class Trial:
+    """One episode to run: its position ``index`` in the evaluation, its scenario, its seed."""
 
-    Accepts an :class:`~msviper_gym.actions.ActionTable` or an ``(n, 2)`` (linear, angular)
-    array.
-    """
-    if action_table is None:
-        return None
-    fractions = getattr(action_table, "fractions", action_table)
-    arr = np.asarray(fractions, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] < 2:
-        return None
-    return arr[:, 1]
+    index: int
+    scenario: str | None
+    seed: int
 
 
-def episode_metrics(episode: Episode, angular: NDArray[np.float64] | None = None) -> dict[str, Any]:
-    """Metrics of one episode (see the module docstring); ``angular`` is per action id."""
-    n = episode.length
-    success = bool(episode.success) if episode.success is not None else None
-    collision = bool(episode.collision) if episode.collision is not None else None
-    timeout = episode.timed_out
-    out: dict[str, Any] = {
-        "seed": episode.seed,
-        "length": n,
-        "reward": episode.total_reward,
-        "reward_per_timestep": episode.total_reward / n if n else 0.0,
-        "success": success,
-        "collision": collision,
-        "timeout": timeout,
-        "freezing": bool(timeout and not success and not collision)
-        if success is not None
-        else None,
-        "episode_time": n * episode.dt if episode.dt is not None else float(n),
-        "time_unit": "s" if episode.dt is not None else "steps",
-        "oscillation": None,
-        "oscillating_steps": None,
-        "mean_abs_delta_omega": None,
-    }
-    turns = None
-    if angular is not None and n and episode.actions.max() < angular.shape[0]:
-        turns = angular[episode.actions]
-        mask = oscillation_mask(turns)
-        out["oscillating_steps"] = int(mask.sum())
-        out["oscillation"] = float(mask.mean())
-    omega = episode.omega if episode.omega is not None else turns
-    if omega is not None and len(omega) >= 2:
-        out["mean_abs_delta_omega"] = float(np.abs(np.diff(omega)).mean())
-    return out
+def trials_of(scenario: str | None, seeds: Iterable[int]) -> list[Trial]:
+    """Trial ``k`` runs ``scenario`` reset with ``seeds[k]``."""
+    return [Trial(k, scenario, int(s)) for k, s in enumerate(seeds)]
 
 
-def _rate(values: list[Any]) -> float | None:
-    known = [bool(v) for v in values if v is not None]
-    return float(np.mean(known)) if known else None
+def round_robin(
+    scenarios: Sequence[str | None], base_seed: int, trials: Iterable[int]
+) -> list[Trial]:
+    """Trial ``k`` (for each ``k`` in ``trials``) runs ``scenarios[k % S]`` reset with
+    ``base_seed + k // S`` (``S`` scenarios): the distiller's evaluation trials, so a prefix
+    of the trials covers every scenario evenly."""
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise EvaluationError("round_robin needs at least one scenario")
+    n = len(scenarios)
+    return [Trial(int(k), scenarios[int(k) % n], int(base_seed) + int(k) // n) for k in trials]
 
 
-def summarize(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
-    """Summary metrics over episodes (rates are ``None`` when no episode reported the flag)."""
-    if not per_episode:
-        return {"n_episodes": 0}
-    lengths = np.array([e["length"] for e in per_episode], dtype=np.float64)
-    rewards = np.array([e["reward"] for e in per_episode], dtype=np.float64)
-    osc_steps = [e["oscillating_steps"] for e in per_episode]
-    domega = [
-        e["mean_abs_delta_omega"] for e in per_episode if e["mean_abs_delta_omega"] is not None
-    ]
-    return {
-        "n_episodes": len(per_episode),
-        "total_steps": int(lengths.sum()),
-        "reward_per_timestep": float(rewards.sum() / lengths.sum()) if lengths.sum() else 0.0,
-        "mean_reward": float(rewards.mean()),
-        "std_reward": float(rewards.std()),
-        "mean_length": float(lengths.mean()),
-        "success_rate": _rate([e["success"] for e in per_episode]),
-        "collision_rate": _rate([e["collision"] for e in per_episode]),
-        "timeout_rate": _rate([e["timeout"] for e in per_episode]),
-        "freezing_rate": _rate([e["freezing"] for e in per_episode]),
-        "mean_episode_time": float(np.mean([e["episode_time"] for e in per_episode])),
-        "time_unit": per_episode[0]["time_unit"],
-        "oscillation_rate": (
-            float(sum(osc_steps) / lengths.sum())
-            if None not in osc_steps and lengths.sum()
-            else None
-        ),
-        "oscillating_episode_rate": (
-            float(np.mean([s > 0 for s in osc_steps])) if None not in osc_steps else None
-        ),
-        "mean_abs_delta_omega": float(np.mean(domega)) if domega else None,
-    }
-
-
+# --------------------------------------------------------------------------- the result
 @dataclass
 class EvaluationResult:
-    """Per-episode metrics (``episodes``) and their summary (``summary``)."""
+    """What an evaluation measured.
+
+    Attributes
+    ----------
+    episodes:
+        One row per trial, in trial order (:func:`~msviper_gym.metrics.episode_metrics`:
+        ``seed``, ``length``, ``reward``, ``success``, ``freezing``, ``oscillation``...).
+    summary:
+        :func:`~msviper_gym.metrics.summarize` of the rows (plus what the caller added).
+    info:
+        How it ran (scenario(s), seeds, step cap, actor).
+    trials:
+        The :class:`Trial` of each row.
+    recordings:
+        The recorded :class:`~msviper_gym.rollouts.Episode` of each row (``index`` = the
+        trial's index); ``extra`` holds what ``record`` asked for.
+    """
 
     episodes: list[dict[str, Any]]
     summary: dict[str, Any]
     info: dict[str, Any] = field(default_factory=dict)
+    trials: list[Trial] = field(default_factory=list)
+    recordings: list[Episode] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
+        """JSON-ready form (the rows, not the recordings)."""
         return {"info": self.info, "summary": self.summary, "episodes": self.episodes}
 
     @property
@@ -179,18 +149,219 @@ class EvaluationResult:
         """Episode rewards in episode order."""
         return [e["reward"] for e in self.episodes]
 
+    def labelled_rows(self) -> list[dict[str, Any]]:
+        """The rows with their trial's ``trial`` (index) and ``scenario`` added (new dicts)."""
+        return [
+            {**row, "trial": t.index, "scenario": t.scenario}
+            for row, t in zip(self.episodes, self.trials, strict=True)
+        ]
+
+    def rows(self, scenario: Any = ..., **where: Any) -> list[dict[str, Any]]:
+        """The rows of ``scenario`` (all when omitted) whose values equal ``where``'s, e.g.
+        ``rows(freezing=True)``."""
+        return [row for row, _ in self._select(scenario, where)]
+
+    def recording(self, seed: int, scenario: Any = ...) -> Episode:
+        """The recorded episode reset with ``seed`` (in ``scenario`` when several ran it)."""
+        for _row, ep in self._select(scenario, {"seed": int(seed)}):
+            return ep
+        raise EvaluationError(
+            f"no episode with seed {seed}"
+            + ("" if scenario is ... else f" in scenario {scenario!r}")
+            + f"; the evaluation ran seeds {sorted({t.seed for t in self.trials})[:10]}"
+        )
+
+    def first(self, flag: str, default: Any = None, scenario: Any = ...) -> Any:
+        """The seed of the first episode whose row has a true ``flag`` (e.g. ``"freezing"``),
+        else ``default``."""
+        for row, _ in self._select(scenario, {}):
+            if row.get(flag):
+                return row["seed"]
+        return default
+
+    def by_scenario(self) -> dict[Any, dict[str, Any]]:
+        """:func:`~msviper_gym.metrics.summarize` of each scenario's rows."""
+        groups: dict[Any, list[dict[str, Any]]] = {}
+        for row, t in zip(self.episodes, self.trials, strict=True):
+            groups.setdefault(t.scenario, []).append(row)
+        return {sc: summarize(rows) for sc, rows in groups.items()}
+
+    def _select(self, scenario: Any, where: Mapping[str, Any]) -> list[tuple[dict, Episode]]:
+        out = []
+        for i, row in enumerate(self.episodes):
+            if scenario is not ... and self.trials[i].scenario != scenario:
+                continue
+            if all(row.get(k) == v for k, v in where.items()):
+                out.append((row, self.recordings[i] if self.recordings else None))
+        return out
+
+
+# --------------------------------------------------------------------------- the runner
+def _check_record(record: Iterable[str], snapshot: Any) -> frozenset[str]:
+    asked = frozenset(record)
+    for name in sorted(asked):
+        if name not in RECORDINGS:
+            raise EvaluationError(
+                f"unknown recording {name!r}; expected one of {list(RECORDINGS)}."
+                + did_you_mean(str(name), RECORDINGS)
+            )
+    if "positions" in asked and snapshot is not None:
+        raise EvaluationError(
+            "record='positions' takes the env's world snapshot; give it or snapshot=, not both"
+        )
+    return asked
+
+
+def _consecutive(trials: list[Trial], positions: list[int]) -> list[list[tuple[int, Trial]]]:
+    """Split a scenario's trials (at ``positions`` of the call) into runs of consecutive seeds
+    (one engine call each)."""
+    runs: list[list[tuple[int, Trial]]] = []
+    for i in positions:
+        t = trials[i]
+        if runs and t.seed == runs[-1][-1][1].seed + 1:
+            runs[-1].append((i, t))
+        else:
+            runs.append([(i, t)])
+    return runs
+
+
+def _positions(ep: Episode) -> None:
+    """Turn an episode's world snapshots into ``positions``/``ped_positions``/``goal``/``room``."""
+    snaps = ep.extra.pop("snapshots", None)
+    if not snaps or snaps[0] is None:
+        return
+    ep.extra["positions"] = np.stack([s["robot"] for s in snaps])
+    peds = [s["peds"] for s in snaps]
+    if peds[0] is not None:
+        same = len({p.shape for p in peds}) == 1
+        ep.extra["ped_positions"] = np.stack(peds) if same else peds
+    ep.extra["goal"] = snaps[0]["goal"]
+    ep.extra["room"] = snaps[0]["room"]
+
+
+def evaluate_trials(
+    policy: Any,
+    make_env: Any,
+    trials: Sequence[Trial],
+    *,
+    max_steps: int | Mapping[Any, int] | None = None,
+    env_info: EnvInfo | None = None,
+    engine: RolloutEngine | None = None,
+    backend: str = "inprocess",
+    n_workers: int | None = None,
+    env_seed: int | None = None,
+    record: Iterable[str] = (),
+    info_keys: Sequence[str] = (),
+    snapshot: Any = None,
+) -> EvaluationResult:
+    """Run ``policy`` once per trial and measure every episode: THE evaluation runner.
+
+    Parameters
+    ----------
+    policy:
+        A TreePolicy or DecisionTree, an expert (SB3 model, callable), or an Actor.
+    make_env:
+        An env id or a factory ``make_env(scenario, seed) -> Env``.
+    trials:
+        What to run (:func:`trials_of`, :func:`round_robin`); rows come back in this order.
+    max_steps:
+        Step cap per episode: one number, or one per scenario; default: each scenario's
+        horizon (``max_episode_steps``), else 1000.
+    env_info:
+        What :func:`~msviper_gym.rollouts.probe_env` read about the env (it must have probed
+        every scenario of ``trials`` unless ``max_steps`` gives each a cap); default: probe
+        the trials' scenarios now (one env each).
+    engine, backend, n_workers:
+        A running :class:`~msviper_gym.rollouts.RolloutEngine` to share, else one made
+        (and closed) for this call with ``backend`` and ``n_workers``.
+    env_seed:
+        What the factory receives (default: the first trial's seed).
+    record:
+        Any of :data:`RECORDINGS`: ``"obs"`` (the observations, ``Episode.obs``),
+        ``"velocity"`` (``info["executed_velocity"]`` per step, ``extra["velocity"]``),
+        ``"positions"`` (where the env exposes ``unwrapped.world``:
+        ``extra["positions"]`` the ``(n + 1, 3)`` robot poses, ``extra["ped_positions"]``,
+        ``extra["goal"]``, ``extra["room"]``; those episodes run one env at a time).
+    info_keys:
+        ``info`` entries to keep per step (``extra["info"][key]``).
+    snapshot:
+        A picklable ``snapshot(env)`` called after reset and every step
+        (``extra["snapshots"]``; episodes then run one env at a time).
+    """
+    trials = list(trials)
+    if not trials:
+        raise EvaluationError("no trials to run (give at least one)")
+    asked = _check_record(record, snapshot)
+    factory = as_env_factory(make_env)
+    actor = as_actor(policy)
+    scenarios = list(dict.fromkeys(t.scenario for t in trials))
+    first_seed = int(env_seed if env_seed is not None else trials[0].seed)
+    per_scenario = isinstance(max_steps, Mapping)
+    if env_info is None:
+        env_info = probe_env(factory, scenarios, seed=first_seed)
+    steps = {
+        sc: int(max_steps[sc]) if per_scenario else env_info.max_steps(sc, max_steps)  # type: ignore[index]
+        for sc in scenarios
+    }
+    angular = angular_fractions(env_info.action_table)
+    extra = StepRecording(
+        velocity="velocity" in asked,
+        info_keys=tuple(info_keys),
+        snapshot=world_snapshot if "positions" in asked else snapshot,
+    )
+    recorded: dict[int, Episode] = {}
+    own = engine is None
+    engine = engine or RolloutEngine(backend, n_workers)
+    try:
+        for sc in scenarios:
+            mine = [i for i, t in enumerate(trials) if t.scenario == sc]
+            for run in _consecutive(trials, mine):
+                episodes = engine.run(
+                    actor,
+                    factory,
+                    sc,
+                    [t.seed for _, t in run],
+                    steps[sc],
+                    env_seed=first_seed,
+                    record_obs="obs" in asked,
+                    extra=extra if extra.any else None,
+                )
+                for (i, t), ep in zip(run, episodes, strict=True):
+                    ep.index = t.index
+                    recorded[i] = ep
+    finally:
+        if own:
+            engine.close()
+    recordings = [recorded[i] for i in range(len(trials))]
+    if "positions" in asked:
+        for ep in recordings:
+            _positions(ep)
+    rows = [episode_metrics(ep, angular) for ep in recordings]
+    info = {
+        "scenarios": scenarios,
+        "n_trials": len(trials),
+        "max_steps": steps,
+        "env_seed": first_seed,
+        "actor": actor.name,
+    }
+    return EvaluationResult(rows, summarize(rows), info, trials, recordings)
+
 
 def evaluate(
     policy: Any,
     make_env: Any,
     scenario: str | None = None,
-    n_episodes: int = 10,
+    n_episodes: int | None = None,
     seed: int = 0,
     *,
     max_steps: int | None = None,
     backend: str = "inprocess",
     n_workers: int | None = None,
     engine: RolloutEngine | None = None,
+    seeds: Sequence[int] | None = None,
+    env_info: EnvInfo | None = None,
+    record: Iterable[str] = (),
+    info_keys: Sequence[str] = (),
 ) -> EvaluationResult:
     """Run ``policy`` for ``n_episodes`` episodes in ``scenario`` and measure them.
 
@@ -200,34 +371,137 @@ def evaluate(
         A TreePolicy or DecisionTree, an expert (SB3 model, callable), or an Actor.
     make_env:
         An env id or a factory ``make_env(scenario, seed) -> Env``.
-    seed:
-        Episode ``k`` is reset with ``seed + k``.
+    n_episodes, seed:
+        Episode ``k`` is reset with ``seed + k`` (``n_episodes`` default 10).
+    seeds:
+        Explicit seeds instead (one episode each, in this order; ``n_episodes``, if given,
+        must be their number).
     max_steps:
         Step cap per episode; default: the env's ``max_episode_steps``, else 1000.
     backend, n_workers, engine:
         As for :func:`msviper_gym.rollouts.collect`.
+    env_info, record, info_keys:
+        As for :func:`evaluate_trials`.
     """
-    if n_episodes < 1:
-        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    factory = as_env_factory(make_env)
-    actor = as_actor(policy)
-    probe = factory(scenario, int(seed))
-    try:
-        horizon = env_horizon(probe)
-        angular = angular_fractions(env_attr(probe, "action_table"))
-    finally:
-        probe.close()
-    steps = int(max_steps or horizon or _DEFAULT_MAX_STEPS)
-    own = engine is None
-    engine = engine or RolloutEngine(backend, n_workers)
-    try:
+    if seeds is not None:
+        seeds = [int(s) for s in seeds]
+        if n_episodes is not None and n_episodes != len(seeds):
+            raise EvaluationError(
+                f"n_episodes={n_episodes} disagrees with the {len(seeds)} seeds given"
+            )
+        if not seeds:
+            raise EvaluationError("seeds is empty; give at least one seed")
+        n_episodes = len(seeds)
+    else:
+        n_episodes = 10 if n_episodes is None else n_episodes
+        if n_episodes < 1:
+            raise EvaluationError(f"n_episodes must be >= 1, got {n_episodes}")
         seeds = [int(seed) + k for k in range(n_episodes)]
-        episodes = engine.run(
-            actor, factory, scenario, seeds, steps, env_seed=int(seed), record_obs=False
-        )
-    finally:
-        if own:
-            engine.close()
-    per_episode = [episode_metrics(ep, angular) for ep in episodes]
-    info = {"scenario": scenario, "seed": int(seed), "max_steps": steps, "actor": actor.name}
-    return EvaluationResult(per_episode, summarize(per_episode), info)
+    result = evaluate_trials(
+        policy,
+        make_env,
+        trials_of(scenario, seeds),
+        max_steps=max_steps,
+        env_info=env_info,
+        engine=engine,
+        backend=backend,
+        n_workers=n_workers,
+        record=record,
+        info_keys=info_keys,
+    )
+    result.info = {
+        "scenario": scenario,
+        "seed": seeds[0],
+        "max_steps": result.info["max_steps"][scenario],
+        "actor": result.info["actor"],
+    }
+    return result
+
+
+# --------------------------------------------------------------------------- target metrics
+def measure_episodes(
+    policy: Any,
+    make_env: Any,
+    scenario: str | None = None,
+    n_episodes: int = 10,
+    seed: int = 0,
+    *,
+    layout: Any = None,
+    gamma: float = DEFAULT_GAMMA,
+    max_steps: int | None = None,
+    seeds: Sequence[int] | None = None,
+    env_info: EnvInfo | None = None,
+    engine: RolloutEngine | None = None,
+) -> EvaluationResult:
+    """:func:`evaluate`, with every metric of :data:`~msviper_gym.metrics.TARGET_METRICS` in
+    the summary: ``vibration`` (mean V_b over all steps, ``None`` unless ``layout`` has
+    roll/pitch-rate features; observations are then recorded) and ``seeds`` are added; each
+    row gets its episode's mean ``vibration`` when it is measured."""
+    from msviper_gym.layout import FeatureLookupError
+
+    if seeds is None and n_episodes < 1:
+        raise MetricError(f"n_episodes must be >= 1, got {n_episodes}")
+    features = None
+    if layout is not None:
+        try:
+            features = vibration_features(layout)
+        except FeatureLookupError:
+            features = None
+    result = evaluate(
+        policy,
+        make_env,
+        scenario,
+        None if seeds is not None else n_episodes,
+        seed,
+        max_steps=max_steps,
+        seeds=seeds,
+        env_info=env_info,
+        engine=engine,
+        record=("obs",) if features is not None else (),
+    )
+    summary = dict(result.summary)
+    summary["vibration"] = None
+    if features is not None:
+        per_step = []
+        for row, ep in zip(result.episodes, result.recordings, strict=True):
+            if not ep.length:
+                continue
+            v = vibration_of_states(np.asarray(ep.obs).reshape(ep.length, -1), features, gamma)
+            row["vibration"] = float(v.mean())
+            per_step.append(v)
+        summary["vibration"] = float(np.concatenate(per_step).mean()) if per_step else None
+    summary["seeds"] = [t.seed for t in result.trials]
+    result.summary = summary
+    return result
+
+
+def measure(
+    policy: Any,
+    make_env: Any,
+    scenario: str | None = None,
+    n_episodes: int = 10,
+    seed: int = 0,
+    *,
+    layout: Any = None,
+    gamma: float = DEFAULT_GAMMA,
+    max_steps: int | None = None,
+    seeds: Sequence[int] | None = None,
+    env_info: EnvInfo | None = None,
+    engine: RolloutEngine | None = None,
+) -> dict[str, Any]:
+    """Run ``policy`` for ``n_episodes`` episodes (reset with ``seed + k``) and report every
+    metric of :data:`~msviper_gym.metrics.TARGET_METRICS` (``None`` where the env does not
+    support it): the summary of :func:`measure_episodes` (which also keeps the rows)."""
+    return measure_episodes(
+        policy,
+        make_env,
+        scenario,
+        n_episodes,
+        seed,
+        layout=layout,
+        gamma=gamma,
+        max_steps=max_steps,
+        seeds=seeds,
+        env_info=env_info,
+        engine=engine,
+    ).summary

@@ -1,4 +1,27 @@
-"""Target metrics of the behaviour fixes, and the paper's tree-modification efficiencies.
+"""Pure metric functions: per-episode metrics and their summary, oscillation and freezing,
+vibration, and the paper's tree-modification efficiencies.
+
+Nothing here runs an episode: every function takes recorded episodes (or their per-episode
+rows) and returns numbers. :mod:`msviper_gym.evaluation` runs the episodes.
+
+Per episode (:func:`episode_metrics`, from the authors' public env) and over episodes
+(:func:`summarize`):
+
+* **reward per timestep**: total reward / total steps over all episodes (Table I's measure);
+* **success / collision / timeout**: the env's ``info`` flags (``is_success``, ``collision``,
+  ``timeout``) at the end of the episode; timeout falls back to truncation when the env has no
+  ``timeout`` flag;
+* **freezing**: an episode that timed out without success or collision;
+* **oscillation**: a 5-action window oscillates when its first two turns agree, its last two
+  agree, and the two pairs are non-zero and of opposite sign (:func:`oscillation_mask`); the
+  rate is the share of timesteps inside an oscillating window. Turns are the angular fractions
+  of the env's ``action_table`` (:func:`angular_fractions`); without one the metric is
+  ``None``;
+* **mean |Δω|**: mean absolute change of angular velocity between steps, from the env's
+  ``info["executed_velocity"]`` when it reports it, else from the action table's fractions;
+* **episode time**: steps × ``dt`` (seconds) when the env has ``dt``, else steps.
+
+The target metrics of the behaviour fixes:
 
 * **freezing rate**: share of trials (episodes) that time out without success or collision;
   ``× 100`` gives the paper's "% of trials where freezing occurs";
@@ -8,9 +31,6 @@
 * **efficiencies** (§V "efficiency metrics"): with ``M1``, ``M2`` the target metric before and
   after modification, ``N+`` the nodes added, removed or changed and ``N1`` the nodes before,
   ``e_O = (|M2 − M1| / M1) / N+`` and ``e_R = (|M2 − M1| / M1) / (N+ / N1)``.
-
-The per-episode definitions of freezing and oscillation are those of
-:mod:`msviper_gym.evaluation`, reused here, not redefined.
 
 Roll and pitch rates in a feature layout
 ----------------------------------------
@@ -28,42 +48,49 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from msviper_gym.errors import MsviperError
-from msviper_gym.evaluation import angular_fractions, episode_metrics, summarize
 from msviper_gym.layout import FeatureLayout, FeatureLookupError
-from msviper_gym.rollouts import Episode
+
+if TYPE_CHECKING:
+    from msviper_gym.rollouts import Episode
 
 __all__ = [
     "DEFAULT_GAMMA",
+    "OSCILLATION_WINDOW",
     "PITCH_NAMES",
     "ROLL_NAMES",
     "TARGET_METRICS",
     "MetricError",
     "VibrationFeatures",
+    "angular_fractions",
     "efficiency",
+    "episode_metrics",
     "episode_vibration",
     "freezing_rate",
     "mean_abs_delta_omega",
-    "measure",
     "objective_efficiency",
+    "oscillation_mask",
     "oscillation_rate",
     "relative_efficiency",
+    "summarize",
     "vibration_features",
     "vibration_of_states",
     "vibration_series",
 ]
 
+#: Length of the action window of the oscillation rule.
+OSCILLATION_WINDOW = 5
 #: The discount of the vibration measure when none is given.
 DEFAULT_GAMMA = 0.9
 #: Names (before any ``[l{k}]`` suffix) of roll-rate and pitch-rate features.
 ROLL_NAMES: tuple[str, ...] = ("roll_rate",)
 PITCH_NAMES: tuple[str, ...] = ("pitch_rate",)
-#: What :func:`measure` reports, and what a detector's ``target_metric`` may name.
+#: What :func:`msviper_gym.evaluation.measure` reports, and what a detector's ``target_metric`` may name.
 TARGET_METRICS = (
     "freezing_rate",
     "oscillation_rate",
@@ -79,7 +106,119 @@ class MetricError(MsviperError, ValueError):
     """A metric that cannot be computed from what was given (e.g. ``M1 = 0`` in ``e_O``)."""
 
 
-# --------------------------------------------------------------------------- episodes
+# --------------------------------------------------------------------------- per episode
+def oscillation_mask(angular: NDArray[Any]) -> NDArray[np.bool_]:
+    """Mark the timesteps inside oscillating 5-action windows.
+
+    Window ``t..t+4`` oscillates when ``sign(w[t]) == sign(w[t+1]) != 0``,
+    ``sign(w[t+3]) == sign(w[t+4]) != 0`` and ``sign(w[t]) == -sign(w[t+3])``; every step of
+    such a window is marked.
+    """
+    w = np.sign(np.asarray(angular, dtype=np.float64))
+    n = w.shape[0]
+    mask = np.zeros(n, dtype=bool)
+    if n < OSCILLATION_WINDOW:
+        return mask
+    a, b, d, e = w[:-4], w[1:-3], w[3:-1], w[4:]
+    hits = (a != 0) & (a == b) & (d != 0) & (d == e) & (a == -d)
+    for start in np.flatnonzero(hits):
+        mask[start : start + OSCILLATION_WINDOW] = True
+    return mask
+
+
+def angular_fractions(action_table: Any) -> NDArray[np.float64] | None:
+    """Angular speed fraction per action id from an env's ``action_table`` (``None`` if absent).
+
+    Accepts an :class:`~msviper_gym.actions.ActionTable` or an ``(n, 2)`` (linear, angular)
+    array.
+    """
+    if action_table is None:
+        return None
+    fractions = getattr(action_table, "fractions", action_table)
+    arr = np.asarray(fractions, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] < 2:
+        return None
+    return arr[:, 1]
+
+
+def episode_metrics(episode: Episode, angular: NDArray[np.float64] | None = None) -> dict[str, Any]:
+    """Metrics of one recorded episode (see the module docstring); ``angular`` is per action
+    id (:func:`angular_fractions`)."""
+    n = episode.length
+    success = bool(episode.success) if episode.success is not None else None
+    collision = bool(episode.collision) if episode.collision is not None else None
+    timeout = episode.timed_out
+    out: dict[str, Any] = {
+        "seed": episode.seed,
+        "length": n,
+        "reward": episode.total_reward,
+        "reward_per_timestep": episode.total_reward / n if n else 0.0,
+        "success": success,
+        "collision": collision,
+        "timeout": timeout,
+        "freezing": bool(timeout and not success and not collision)
+        if success is not None
+        else None,
+        "episode_time": n * episode.dt if episode.dt is not None else float(n),
+        "time_unit": "s" if episode.dt is not None else "steps",
+        "oscillation": None,
+        "oscillating_steps": None,
+        "mean_abs_delta_omega": None,
+    }
+    turns = None
+    if angular is not None and n and episode.actions.max() < angular.shape[0]:
+        turns = angular[episode.actions]
+        mask = oscillation_mask(turns)
+        out["oscillating_steps"] = int(mask.sum())
+        out["oscillation"] = float(mask.mean())
+    omega = episode.omega if episode.omega is not None else turns
+    if omega is not None and len(omega) >= 2:
+        out["mean_abs_delta_omega"] = float(np.abs(np.diff(omega)).mean())
+    return out
+
+
+def _rate(values: list[Any]) -> float | None:
+    known = [bool(v) for v in values if v is not None]
+    return float(np.mean(known)) if known else None
+
+
+def summarize(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
+    """Summary metrics over per-episode rows (rates are ``None`` when no episode reported the
+    flag)."""
+    if not per_episode:
+        return {"n_episodes": 0}
+    lengths = np.array([e["length"] for e in per_episode], dtype=np.float64)
+    rewards = np.array([e["reward"] for e in per_episode], dtype=np.float64)
+    osc_steps = [e["oscillating_steps"] for e in per_episode]
+    domega = [
+        e["mean_abs_delta_omega"] for e in per_episode if e["mean_abs_delta_omega"] is not None
+    ]
+    return {
+        "n_episodes": len(per_episode),
+        "total_steps": int(lengths.sum()),
+        "reward_per_timestep": float(rewards.sum() / lengths.sum()) if lengths.sum() else 0.0,
+        "mean_reward": float(rewards.mean()),
+        "std_reward": float(rewards.std()),
+        "mean_length": float(lengths.mean()),
+        "success_rate": _rate([e["success"] for e in per_episode]),
+        "collision_rate": _rate([e["collision"] for e in per_episode]),
+        "timeout_rate": _rate([e["timeout"] for e in per_episode]),
+        "freezing_rate": _rate([e["freezing"] for e in per_episode]),
+        "mean_episode_time": float(np.mean([e["episode_time"] for e in per_episode])),
+        "time_unit": per_episode[0]["time_unit"],
+        "oscillation_rate": (
+            float(sum(osc_steps) / lengths.sum())
+            if None not in osc_steps and lengths.sum()
+            else None
+        ),
+        "oscillating_episode_rate": (
+            float(np.mean([s > 0 for s in osc_steps])) if None not in osc_steps else None
+        ),
+        "mean_abs_delta_omega": float(np.mean(domega)) if domega else None,
+    }
+
+
+# --------------------------------------------------------------------------- target metrics
 def _per_episode(episodes: Iterable[Episode | dict[str, Any]], actions: Any) -> list[dict[str, Any]]:
     angular = angular_fractions(actions)
     out = []
@@ -91,8 +230,8 @@ def _per_episode(episodes: Iterable[Episode | dict[str, Any]], actions: Any) -> 
 def freezing_rate(episodes: Iterable[Episode | dict[str, Any]]) -> float | None:
     """Share of episodes that froze (timed out without success or collision), in [0, 1].
 
-    ``episodes``: recorded :class:`~msviper_gym.rollouts.Episode` objects or the per-episode
-    dicts of :func:`msviper_gym.evaluation.evaluate`. ``None`` when the env reports no flags.
+    ``episodes``: recorded :class:`~msviper_gym.rollouts.Episode` objects or their per-episode
+    rows (:func:`episode_metrics`, as :func:`msviper_gym.evaluation.evaluate` keeps them). ``None`` when the env reports no flags.
     """
     return summarize(_per_episode(episodes, None)).get("freezing_rate")
 
@@ -240,61 +379,12 @@ def efficiency(m1: float, m2: float, n_plus: int, n1: int) -> tuple[float, float
     return objective_efficiency(m1, m2, n_plus), relative_efficiency(m1, m2, n_plus, n1)
 
 
-# --------------------------------------------------------------------------- one call
-def measure(
-    policy: Any,
-    make_env: Any,
-    scenario: str | None = None,
-    n_episodes: int = 10,
-    seed: int = 0,
-    *,
-    layout: FeatureLayout | None = None,
-    gamma: float = DEFAULT_GAMMA,
-    max_steps: int | None = None,
-) -> dict[str, Any]:
-    """Run ``policy`` for ``n_episodes`` episodes (reset with ``seed + k``) and report every
-    metric of :data:`TARGET_METRICS` (``None`` where the env does not support it).
+# --------------------------------------------------------------------------- moved names
+def __getattr__(name: str) -> Any:
+    """``measure`` runs episodes, so it lives in :mod:`msviper_gym.evaluation`; importing it
+    from here keeps working."""
+    if name == "measure":
+        from msviper_gym.evaluation import measure
 
-    The summary is :func:`msviper_gym.evaluation.summarize`'s, plus ``vibration`` (mean V_b
-    over all steps) when ``layout`` has roll/pitch-rate features.
-    """
-    from msviper_gym.evaluation import evaluate
-    from msviper_gym.rollouts import RolloutEngine, as_actor, as_env_factory, env_attr, env_horizon
-
-    if n_episodes < 1:
-        raise MetricError(f"n_episodes must be >= 1, got {n_episodes}")
-    features = None
-    if layout is not None:
-        try:
-            features = vibration_features(layout)
-        except FeatureLookupError:
-            features = None
-    seeds = [int(seed) + k for k in range(int(n_episodes))]
-    if features is None:  # the evaluation's own run is all it takes
-        summary = dict(evaluate(policy, make_env, scenario, n_episodes, seed,
-                                max_steps=max_steps).summary)
-        summary["vibration"] = None
-        summary["seeds"] = seeds
-        return summary
-    # V_b needs the observations, which evaluate() does not keep: the same run, recorded
-    factory = as_env_factory(make_env)
-    probe = factory(scenario, int(seed))
-    try:
-        horizon = env_horizon(probe)
-        angular = angular_fractions(env_attr(probe, "action_table"))
-    finally:
-        probe.close()
-    with RolloutEngine("inprocess") as engine:
-        episodes = engine.run(
-            as_actor(policy), factory, scenario, seeds, int(max_steps or horizon or 1000),
-            env_seed=int(seed), record_obs=True,
-        )
-    summary = summarize([episode_metrics(ep, angular) for ep in episodes])
-    per_step = [
-        vibration_of_states(np.asarray(ep.obs).reshape(ep.length, -1), features, gamma)
-        for ep in episodes
-        if ep.length
-    ]
-    summary["vibration"] = float(np.concatenate(per_step).mean()) if per_step else None
-    summary["seeds"] = seeds
-    return summary
+        return measure
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

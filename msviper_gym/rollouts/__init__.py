@@ -28,21 +28,33 @@ from msviper_gym.rollouts.envs import (
     env_attr,
     env_horizon,
 )
-from msviper_gym.rollouts.runner import Episode, actor_rng, run_sequential, run_vectorized
+from msviper_gym.rollouts.probe import DEFAULT_MAX_STEPS, EnvInfo, EnvInfoError, probe_env
+from msviper_gym.rollouts.runner import (
+    Episode,
+    StepRecording,
+    actor_rng,
+    run_sequential,
+    run_vectorized,
+    world_snapshot,
+)
 
 __all__ = [
     "BACKENDS",
+    "DEFAULT_MAX_STEPS",
     "VECTORIZATIONS",
     "Actor",
     "BackendError",
     "BetaMixture",
     "EnvFactoryError",
+    "EnvInfo",
+    "EnvInfoError",
     "Episode",
     "ExpertActor",
     "GymEnvFactory",
     "RolloutEngine",
     "RolloutError",
     "Rollouts",
+    "StepRecording",
     "StudentActor",
     "UnknownScenarioError",
     "actor_rng",
@@ -54,6 +66,8 @@ __all__ = [
     "env_attr",
     "env_horizon",
     "label",
+    "probe_env",
     "run_sequential",
     "run_vectorized",
+    "world_snapshot",
 ]

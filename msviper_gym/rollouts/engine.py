@@ -35,7 +35,7 @@ from msviper_gym.errors import MsviperError, did_you_mean
 from msviper_gym.experts import Expert, as_expert
 from msviper_gym.rollouts.actors import Actor, BetaMixture, ExpertActor, as_actor
 from msviper_gym.rollouts.envs import as_env_factory
-from msviper_gym.rollouts.runner import Episode, run_sequential, run_vectorized
+from msviper_gym.rollouts.runner import Episode, StepRecording, run_sequential, run_vectorized
 
 __all__ = [
     "BACKENDS",
@@ -89,12 +89,14 @@ def _run_chunk(
     for entry in sys_path:
         if entry not in sys.path:
             sys.path.append(entry)
-    actor, factory, scenario, max_steps, env_seed, record_obs = pickle.loads(payload)
+    actor, factory, scenario, max_steps, env_seed, record_obs, extra = pickle.loads(payload)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
     env = factory(scenario, env_seed)
     try:
-        return run_sequential(actor, env, indices, seeds, max_steps, record_obs=record_obs)
+        return run_sequential(
+            actor, env, indices, seeds, max_steps, record_obs=record_obs, extra=extra
+        )
     finally:
         env.close()
 
@@ -176,11 +178,14 @@ class RolloutEngine:
         *,
         env_seed: int,
         record_obs: bool = True,
+        extra: StepRecording | None = None,
     ) -> list[Episode]:
         """Run one episode per seed and return them in seed order.
 
         Episode ``k`` gets index ``k``. ``env_seed`` is what the factory receives (the same for
-        every env of the call, so envs are built identically wherever they run).
+        every env of the call, so envs are built identically wherever they run). ``extra``
+        says what else to keep of each step (:class:`~msviper_gym.rollouts.StepRecording`);
+        with a snapshot the in-process backend steps one env at a time.
         """
         seeds = [int(s) for s in seeds]
         indices = list(range(len(seeds)))
@@ -188,12 +193,12 @@ class RolloutEngine:
             return []
         if self.backend == "inprocess":
             return self._run_inprocess(
-                actor, factory, scenario, indices, seeds, max_steps, env_seed, record_obs
+                actor, factory, scenario, indices, seeds, max_steps, env_seed, record_obs, extra
             )
         import cloudpickle
 
         payload = cloudpickle.dumps(
-            (actor, factory, scenario, int(max_steps), int(env_seed), record_obs)
+            (actor, factory, scenario, int(max_steps), int(env_seed), record_obs, extra)
         )
         chunks = _chunks(len(seeds), 2 * self.n_workers)
         jobs = [([indices[i] for i in c], [seeds[i] for i in c]) for c in chunks]
@@ -218,19 +223,25 @@ class RolloutEngine:
         max_steps: int,
         env_seed: int,
         record_obs: bool,
+        extra: StepRecording | None = None,
     ) -> list[Episode]:
         make_vec = getattr(factory, "make_vec", None)
         venv = None
-        if make_vec is not None and len(seeds) > 1:
+        one_by_one = extra is not None and extra.snapshot is not None
+        if make_vec is not None and len(seeds) > 1 and not one_by_one:
             venv = make_vec(scenario, min(len(seeds), self.max_vector_width), env_seed)
         if venv is not None:
             try:
-                return run_vectorized(actor, venv, indices, seeds, max_steps, record_obs=record_obs)
+                return run_vectorized(
+                    actor, venv, indices, seeds, max_steps, record_obs=record_obs, extra=extra
+                )
             finally:
                 venv.close()
         env = factory(scenario, env_seed)
         try:
-            return run_sequential(actor, env, indices, seeds, max_steps, record_obs=record_obs)
+            return run_sequential(
+                actor, env, indices, seeds, max_steps, record_obs=record_obs, extra=extra
+            )
         finally:
             env.close()
 

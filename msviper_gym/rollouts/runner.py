@@ -25,7 +25,14 @@ from numpy.typing import NDArray
 from msviper_gym.rollouts.actors import Actor
 from msviper_gym.rollouts.envs import env_attr
 
-__all__ = ["Episode", "actor_rng", "run_sequential", "run_vectorized"]
+__all__ = [
+    "Episode",
+    "StepRecording",
+    "actor_rng",
+    "run_sequential",
+    "run_vectorized",
+    "world_snapshot",
+]
 
 # Stream key mixed into the seed of an episode's actor generator (kept apart from env seeding).
 _ACTOR_STREAM = 0x5EED_AC7
@@ -80,11 +87,42 @@ class Episode:
         return bool(self.truncated or self.cut)
 
 
+@dataclass(frozen=True)
+class StepRecording:
+    """What a runner keeps of each step besides actions, rewards and flags.
+
+    ``velocity``: the env's ``info["executed_velocity"]`` per step, as ``extra["velocity"]``
+    (an ``(n, k)`` array, kept only when every step reported it). ``info_keys``: these ``info``
+    entries per step, as ``extra["info"][key]`` (a list, ``None`` where a step lacked it).
+    ``snapshot``: a picklable callable ``snapshot(env) -> Any`` called after the reset and
+    after every step, as ``extra["snapshots"]`` (``n + 1`` entries); it needs the env itself,
+    so episodes that take snapshots run one env at a time (never in a vector env).
+    """
+
+    velocity: bool = False
+    info_keys: tuple[str, ...] = ()
+    snapshot: Any = None
+
+    @property
+    def any(self) -> bool:
+        """Whether anything beyond the defaults is recorded."""
+        return self.velocity or bool(self.info_keys) or self.snapshot is not None
+
+
+_NOTHING = StepRecording()
+
+
 class _Recorder:
     """Accumulates one episode's steps."""
 
-    def __init__(self, index: int, seed: int, record_obs: bool) -> None:
+    def __init__(
+        self, index: int, seed: int, record_obs: bool, extra: StepRecording = _NOTHING
+    ) -> None:
         self.index, self.seed, self.record_obs = index, seed, record_obs
+        self.extra = extra
+        self.velocity: list[NDArray[np.float64]] = []
+        self.info: dict[str, list[Any]] = {k: [] for k in extra.info_keys}
+        self.snapshots: list[Any] = []
         self.obs: list[NDArray[Any]] = []
         self.actions: list[int] = []
         self.rewards: list[float] = []
@@ -103,6 +141,11 @@ class _Recorder:
         vel = info_get("executed_velocity")
         if vel is not None:
             self.omega.append(float(np.asarray(vel).reshape(-1)[-1]))
+            if self.extra.velocity:
+                self.velocity.append(np.asarray(vel, dtype=np.float64).reshape(-1).copy())
+        for key, values in self.info.items():
+            value = info_get(key)
+            values.append(np.array(value, copy=True) if isinstance(value, np.ndarray) else value)
         collision = info_get("collision")
         if collision is not None:
             self.collision = bool(self.collision) or bool(collision)
@@ -133,7 +176,40 @@ class _Recorder:
             timeout=self.timeout,
             omega=np.asarray(self.omega, dtype=np.float64) if len(self.omega) == n and n else None,
             dt=dt,
+            extra=self._extra(n),
         )
+
+    def _extra(self, n: int) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.extra.velocity and len(self.velocity) == n and n:
+            out["velocity"] = np.stack(self.velocity)
+        if self.extra.info_keys:
+            out["info"] = self.info
+        if self.extra.snapshot is not None:
+            out["snapshots"] = self.snapshots
+        return out
+
+
+def world_snapshot(env: Any) -> dict[str, Any] | None:
+    """A :class:`StepRecording` snapshot of where things are, for pictures of an episode.
+
+    Reads ``env.unwrapped.world`` (msviper-gym's Indoor env has one: a layout with ``robot``
+    pose, ``ped_pos``, ``goal`` and ``room``) and returns copies of ``robot`` (the pose),
+    ``peds`` (pedestrian positions, ``None`` without), ``goal`` and ``room`` (``None`` where
+    absent); ``None`` when the env exposes no world with a ``robot``.
+    """
+    world = getattr(getattr(env, "unwrapped", env), "world", None)
+    if world is None or not hasattr(world, "robot"):
+        return None
+    peds = getattr(world, "ped_pos", None)
+    goal = getattr(world, "goal", None)
+    room = getattr(world, "room", None)
+    return {
+        "robot": np.asarray(world.robot, dtype=np.float64).copy(),
+        "peds": None if peds is None else np.asarray(peds, dtype=np.float64).copy(),
+        "goal": None if goal is None else np.asarray(goal, dtype=np.float64).copy(),
+        "room": None if room is None else (float(room[0]), float(room[1])),
+    }
 
 
 def _env_dt(env: Any) -> float | None:
@@ -152,18 +228,26 @@ def run_sequential(
     max_steps: int,
     *,
     record_obs: bool = True,
+    extra: StepRecording | None = None,
 ) -> list[Episode]:
-    """Run one episode per seed on ``env``, one after the other."""
+    """Run one episode per seed on ``env``, one after the other (``extra``: what else to keep
+    of each step, see :class:`StepRecording`)."""
+    extra = extra or _NOTHING
+    snapshot = extra.snapshot
     dt = _env_dt(env)
     episodes = []
     for index, seed in zip(indices, seeds, strict=True):
-        rec = _Recorder(int(index), int(seed), record_obs)
+        rec = _Recorder(int(index), int(seed), record_obs, extra)
         obs, info = env.reset(seed=int(seed))
+        if snapshot is not None:
+            rec.snapshots.append(snapshot(env))
         terminated = truncated = False
         for _ in range(max_steps):
             action = int(actor.act(np.asarray(obs)[None], [rec.rng])[0])
             next_obs, reward, terminated, truncated, info = env.step(action)
             rec.step(obs, action, float(reward), info.get)
+            if snapshot is not None:
+                rec.snapshots.append(snapshot(env))
             obs = next_obs
             if terminated or truncated:
                 break
@@ -191,12 +275,17 @@ def run_vectorized(
     max_steps: int,
     *,
     record_obs: bool = True,
+    extra: StepRecording | None = None,
 ) -> list[Episode]:
     """Run the episodes on a vector env, ``venv.num_envs`` at a time.
 
     ``seeds`` must be consecutive (``base + k``), as the engine makes them: a wave that starts at
     seed ``s`` is reset with ``reset(seed=s)``, which seeds sub-env ``i`` with ``s + i``.
+    ``extra`` may not ask for snapshots (they need each env alone).
     """
+    extra = extra or _NOTHING
+    if extra.snapshot is not None:
+        raise ValueError("snapshots need one env per episode; use run_sequential")
     seeds = [int(s) for s in seeds]
     if any(b - a != 1 for a, b in itertools.pairwise(seeds)):
         raise ValueError("run_vectorized needs consecutive seeds (base + episode index)")
@@ -205,7 +294,7 @@ def run_vectorized(
     episodes: list[Episode] = []
     for start in range(0, len(seeds), width):
         wave = list(range(start, min(start + width, len(seeds))))
-        recs = [_Recorder(int(indices[k]), seeds[k], record_obs) for k in wave]
+        recs = [_Recorder(int(indices[k]), seeds[k], record_obs, extra) for k in wave]
         obs, info = venv.reset(seed=seeds[start])
         active = np.zeros(width, dtype=bool)
         active[: len(wave)] = True
