@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.msviper-installed
 
-.PHONY: demo test lint bench clean-venv
+.PHONY: demo test lint docs docs-check bench clean-venv
 
 PLUGIN_SOURCES := $(wildcard plugins/*/pyproject.toml plugins/*/*/*.py)
 
@@ -24,7 +24,16 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-test: lint
+# The documentation site (mkdocs-material, from the dev extra): `make docs` builds it into site/
+# (open site/index.html, or run `.venv/bin/mkdocs serve`); the test command builds it in strict
+# mode, so a broken link, a broken anchor or a page missing from the nav fails `make test`.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
+
+docs-check: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet --site-dir site
+
+test: lint docs-check
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
