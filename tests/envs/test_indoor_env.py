@@ -103,7 +103,7 @@ def test_standard_action_set() -> None:
     with pytest.raises(UnknownActionSetError, match="Did you mean 'standard'"):
         IndoorEnv(action_set="standrd")
     env.reset(seed=0)
-    with pytest.raises(MsviperError, match=r"outside the 'standard' action set \(ids 0..5\)"):
+    with pytest.raises(MsviperError, match=r"action 7 is out of range.*0\.\.5 of the 'standard'"):
         env.step(7)
 
 

@@ -169,7 +169,7 @@ def test_vector_argument_errors() -> None:
     with pytest.raises(MsviperError, match="num_envs must be an int >= 1"):
         IndoorVectorEnv(0)
     venv.reset(seed=0)
-    with pytest.raises(MsviperError, match="outside the 'expanded' action set"):
+    with pytest.raises(MsviperError, match=r"env 1: action 15 is out of range.*'expanded' action"):
         venv.step(np.array([0, 15]))
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar, SupportsFloat
 
@@ -11,9 +12,9 @@ from gymnasium import spaces
 
 from msviper_gym.actions import ActionTable
 from msviper_gym.envs.indoor.scenarios import ScenarioSet, load_scenarios
-from msviper_gym.envs.indoor.sim import IndoorSimulation
+from msviper_gym.envs.indoor.sim import IndoorSimulation, check_action
 from msviper_gym.envs.indoor.world import WorldLayout
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, UnknownOptionError, short_repr, unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
 __all__ = ["IndoorEnv"]
@@ -22,22 +23,40 @@ RENDER_MODES = ["human", "rgb_array"]
 _RESET_OPTIONS = ("scenario", "layout")
 
 
-class UnknownOptionError(MsviperError, KeyError):
-    """A reset option the env does not understand."""
+class InvalidOptionsError(MsviperError, TypeError):
+    """``reset(options=...)`` that is not a dict."""
 
-    def __str__(self) -> str:
-        return str(self.args[0]) if self.args else ""
+
+class RenderSizeError(MsviperError, ValueError):
+    """A ``render_size`` that is not a positive number of pixels."""
+
+
+def check_render_size(render_size: Any) -> int:
+    """Return ``render_size`` as an ``int`` after refusing anything but a positive integer."""
+    if isinstance(render_size, bool) or not isinstance(render_size, int | np.integer):
+        raise RenderSizeError(
+            f"render_size must be a positive integer (pixels), got {short_repr(render_size)}"
+        )
+    if not 16 <= int(render_size) <= 8192:
+        raise RenderSizeError(
+            f"render_size must be between 16 and 8192 pixels, got {int(render_size)}"
+        )
+    return int(render_size)
 
 
 def check_options(options: dict[str, Any] | None, valid: tuple[str, ...]) -> dict[str, Any]:
-    """Return ``options`` (``{}`` for None) after rejecting unknown keys."""
-    if not options:
+    """Return ``options`` (``{}`` for None) after rejecting a non-dict and unknown keys."""
+    if options is None:
         return {}
+    if not isinstance(options, Mapping):
+        raise InvalidOptionsError(
+            f"reset options must be a dict such as {{'scenario': 'crowd'}}, got "
+            f"{short_repr(options)} ({type(options).__name__}); valid keys: {list(valid)}"
+        )
     for key in options:
         if key not in valid:
             raise UnknownOptionError(
-                f"unknown reset option {key!r}; expected some of {list(valid)}."
-                + did_you_mean(str(key), valid)
+                unknown_name_message("reset option", key, valid, expected="some of")
             )
     return options
 
@@ -166,10 +185,7 @@ class IndoorEnv(gym.Env[dict[str, Any], np.int64]):
         render_grid: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(
-                f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}."
-                + did_you_mean(str(render_mode), RENDER_MODES)
-            )
+            raise ValueError(unknown_name_message("render_mode", render_mode, [None, *RENDER_MODES]))
         self.scenarios: ScenarioSet = load_scenarios(scenario_file)
         self.sim = IndoorSimulation(
             1,
@@ -187,7 +203,9 @@ class IndoorEnv(gym.Env[dict[str, Any], np.int64]):
         self.observation_space = self.sim.observation_space()
         self.action_space = spaces.Discrete(self.action_table.n)
         self.render_mode = render_mode
-        self._render_options = {"size": int(render_size), "beams": render_beams, "grid": render_grid}
+        self._render_options = {
+            "size": check_render_size(render_size), "beams": render_beams, "grid": render_grid
+        }
         self._viewer: Any = None
         self._action = np.zeros(1, dtype=np.int64)
         self._rngs: list[np.random.Generator] = []
@@ -238,7 +256,7 @@ class IndoorEnv(gym.Env[dict[str, Any], np.int64]):
         """Execute one motion primitive for ``dt`` (0.1 s)."""
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
-        self._action[0] = action
+        self._action[0] = check_action(action, self.action_table.n, self.action_table.name)
         reward, terminated, truncated = self.sim.step(self._action, self._rngs)
         if self.render_mode == "human":
             self.render()

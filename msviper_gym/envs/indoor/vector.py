@@ -13,10 +13,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from msviper_gym.actions import ActionTable
-from msviper_gym.envs.indoor.env import RENDER_MODES, check_options
+from msviper_gym.envs.indoor.env import RENDER_MODES, check_options, check_render_size
 from msviper_gym.envs.indoor.scenarios import ScenarioSet, load_scenarios
-from msviper_gym.envs.indoor.sim import IndoorSimulation
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.envs.indoor.sim import IndoorSimulation, check_actions
+from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
 __all__ = ["IndoorVectorEnv"]
@@ -100,10 +100,7 @@ class IndoorVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise VectorArgumentError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(
-                f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}."
-                + did_you_mean(str(render_mode), RENDER_MODES)
-            )
+            raise ValueError(unknown_name_message("render_mode", render_mode, [None, *RENDER_MODES]))
         self.num_envs = int(num_envs)
         self.scenarios: ScenarioSet = load_scenarios(scenario_file)
         self.sim = IndoorSimulation(
@@ -124,7 +121,9 @@ class IndoorVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = render_mode
-        self._render_options = {"size": int(render_size), "beams": render_beams, "grid": render_grid}
+        self._render_options = {
+            "size": check_render_size(render_size), "beams": render_beams, "grid": render_grid
+        }
         self._viewer: Any = None
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._seeds: list[int | None] = [None] * self.num_envs
@@ -216,13 +215,9 @@ class IndoorVectorEnv(VectorEnv):
             from gymnasium.error import ResetNeeded
 
             raise ResetNeeded("call reset() before step()")
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,):
-            actions = actions.reshape(self.num_envs)
-        if not np.issubdtype(actions.dtype, np.integer):
-            if not np.all(np.mod(actions, 1) == 0):
-                raise VectorArgumentError(f"actions must be integer ids, got {actions!r}")
-            actions = actions.astype(np.int64)
+        actions = check_actions(
+            actions, self.action_table.n, self.num_envs, self.action_table.name
+        )
         rngs = self.rngs
         restart = self._autoreset
         if restart.any():
