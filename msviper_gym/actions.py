@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 
 __all__ = [
     "ACTION_SETS",
@@ -124,7 +124,4 @@ def action_table(name: str) -> ActionTable:
     try:
         return ACTION_SETS[name]
     except KeyError:
-        raise UnknownActionSetError(
-            f"unknown action set {name!r}; expected one of {sorted(ACTION_SETS)}."
-            + did_you_mean(name, ACTION_SETS)
-        ) from None
+        raise UnknownActionSetError(unknown_name_message("action set", name, sorted(ACTION_SETS))) from None

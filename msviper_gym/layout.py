@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, did_you_mean, unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -566,8 +566,7 @@ def _feature_from_mapping(entry: Mapping[str, Any], i: int) -> Feature:
     unknown = [k for k in entry if k not in _FIELD_NAMES]
     if unknown:
         raise FeatureLayoutError(
-            f"layout entry {i} has unknown field {unknown[0]!r}; expected fields among "
-            f"{list(_FIELD_NAMES)}." + did_you_mean(str(unknown[0]), _FIELD_NAMES)
+            unknown_name_message("field", unknown[0], _FIELD_NAMES, where=f"layout entry {i}", expected="some of")
         )
     missing = [k for k in ("name", "group") if k not in entry]
     if missing:

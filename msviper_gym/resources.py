@@ -55,10 +55,9 @@ def expert_path(name: str) -> Path:
     """Return the path of the shipped expert ``experts/<name>/expert.zip``."""
     path = data_dir() / "experts" / name / "expert.zip"
     if not path.is_file():
-        from msviper_gym.errors import did_you_mean
+        from msviper_gym.errors import unknown_name_message
 
-        known = shipped_experts()
         raise FileNotFoundError(
-            f"no shipped expert {name!r} (looked for {path}); known: {known}." + did_you_mean(name, known)
+            unknown_name_message("shipped expert", name, shipped_experts(), context=f"(looked for {path})")
         )
     return path

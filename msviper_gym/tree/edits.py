@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from msviper_gym.errors import unknown_name_message
 from msviper_gym.tree.errors import InvalidNodeError, TreeEditError, TreeFormatError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -168,9 +169,7 @@ class EditRecord:
             )
         kind = value["kind"]
         if kind not in EDIT_KINDS:
-            raise TreeFormatError(
-                f"{where}: unknown edit kind {_short(kind)}; expected one of {EDIT_KINDS}"
-            )
+            raise TreeFormatError(unknown_name_message("edit kind", kind, EDIT_KINDS, where=where))
         nodes = value["nodes"]
         if not isinstance(nodes, list) or not all(
             type(i) is int and 0 <= i < MAX_NODES for i in nodes

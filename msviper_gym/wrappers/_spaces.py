@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium import spaces
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
 __all__ = [
@@ -33,8 +33,7 @@ def dict_key(space: spaces.Dict, key: str, wrapper: str) -> spaces.Space[Any]:
     if key not in space.spaces:
         keys = list(space.spaces)
         raise ObservationSpaceError(
-            f"{wrapper}: the observation Dict has no key {key!r}; it has {keys}."
-            + did_you_mean(key, keys)
+            unknown_name_message("observation Dict key", key, keys, where=wrapper)
         )
     return space.spaces[key]
 

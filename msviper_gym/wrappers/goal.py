@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from msviper_gym.errors import did_you_mean
+from msviper_gym.errors import unknown_name_message
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.wrappers import _kernels
 from msviper_gym.wrappers._spaces import ObservationSpaceError, box_entry, dict_key
@@ -25,8 +25,7 @@ def check_goal_format(goal_format: str, where: str) -> bool:
     """Validate ``goal_format``; return True for ``"cartesian"``."""
     if goal_format not in GOAL_FORMATS:
         raise ObservationSpaceError(
-            f"{where}: goal_format must be one of {list(GOAL_FORMATS)}, got {goal_format!r}."
-            + did_you_mean(str(goal_format), GOAL_FORMATS)
+            unknown_name_message("goal_format", goal_format, GOAL_FORMATS, where=where)
         )
     return goal_format == "cartesian"
 

@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.sensors import LidarSpec
 from msviper_gym.wrappers import _kernels
 
@@ -96,10 +96,7 @@ class GridSpec:
             raise GridSpecError(f"n_sectors must be an int >= 1, got {self.n_sectors}")
         object.__setattr__(self, "n_sectors", int(self.n_sectors))
         if self.near not in _NEAR_MODES:
-            raise GridSpecError(
-                f"near must be one of {list(_NEAR_MODES)}, got {self.near!r}."
-                + did_you_mean(str(self.near), _NEAR_MODES)
-            )
+            raise GridSpecError(unknown_name_message("near mode", self.near, _NEAR_MODES))
 
     @property
     def n_rings(self) -> int:

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from msviper_gym.actions import STOP_ACTION
-from msviper_gym.errors import did_you_mean
+from msviper_gym.errors import did_you_mean, unknown_name_message
 from msviper_gym.layout import FeatureLayout, get_feature_layout
 from msviper_gym.wrappers._spaces import ObservationSpaceError, box_entry, discrete_bounds
 
@@ -40,8 +40,7 @@ def prev_action_plan(
     """
     if source not in PREV_ACTION_SOURCES:
         raise ObservationSpaceError(
-            f"{where}: source must be one of {list(PREV_ACTION_SOURCES)}, got {source!r}."
-            + did_you_mean(str(source), PREV_ACTION_SOURCES)
+            unknown_name_message("source", source, PREV_ACTION_SOURCES, where=where)
         )
     inner = env.observation_space
     present = isinstance(inner, spaces.Dict) and key in inner.spaces

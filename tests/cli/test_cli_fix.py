@@ -124,7 +124,7 @@ def test_detect_with_an_env(capsys, turn_tree) -> None:
     ("argv", "message"),
     [
         (("detect", "vibration"), "no group 'imu'"),
-        (("detect", "freezng"), "unknown detector 'freezng'; known detectors: ['freezing'"),
+        (("detect", "freezng"), "unknown detector 'freezng'; expected one of ['freezing'"),
         (("detect", "freezing", "--option", "mA=2"), "unknown option 'mA'"),
         (("detect", "oscillation"), "--env"),
         (("detect", "freezing", "--env", "MSViper/Nope-v0"), "not registered"),

@@ -80,7 +80,7 @@ def test_minimal_file_gets_defaults(tmp_path: Path) -> None:
         ("[scenarios.one]\nroom = [6.0]\n", r"room: expected \[x, y\]"),
         ("[scenarios.one]\ngoal_distance = [50.0, 60.0]\n", r"cannot fit"),
         (MINIMAL + "[scenarios.one.blockade]\nkind = 'peeple'\n", r"expected one of.*'people'.*Did you mean 'people'"),
-        ("[curriculum]\norder = ['one', 'too']\n" + MINIMAL, r"unknown scenario 'too'; defined: \['one'\]"),
+        ("[curriculum]\norder = ['one', 'too']\n" + MINIMAL, r"curriculum.order: unknown scenario 'too'; expected one of \['one'\]"),
         ("schema_version = 2\n" + MINIMAL, r"schema_version 2 is not supported"),
         ("[robot]\n", r"at least one \[scenarios.<name>\]"),
         ("[robot\n", r"not valid TOML"),

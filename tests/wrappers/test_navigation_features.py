@@ -228,7 +228,7 @@ def test_navigation_rejects_unusable_envs():
         NavigationFeatureObservation(env)
     env = RandomNavEnv()
     env.observation_space = spaces.Dict({"scan": env.observation_space["scan"]})
-    with pytest.raises(ObservationSpaceError, match="no key 'goal'"):
+    with pytest.raises(ObservationSpaceError, match="unknown observation Dict key 'goal'"):
         NavigationFeatureObservation(env)
     with pytest.raises(ObservationSpaceError, match=r"shape \(64,\), got \(512,\)"):
         NavigationFeatureObservation(

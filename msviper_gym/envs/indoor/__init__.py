@@ -34,7 +34,7 @@ from msviper_gym.envs.indoor.scenarios import (
 )
 from msviper_gym.envs.indoor.vector import IndoorVectorEnv
 from msviper_gym.envs.indoor.world import WorldLayout
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 
 __all__ = [
     "OBSERVATION_MODES",
@@ -62,8 +62,7 @@ class UnknownObservationModeError(MsviperError, ValueError):
 def _check_mode(observation: str) -> None:
     if observation not in OBSERVATION_MODES:
         raise UnknownObservationModeError(
-            f"unknown observation mode {observation!r}; expected one of {list(OBSERVATION_MODES)}."
-            + did_you_mean(str(observation), OBSERVATION_MODES)
+            unknown_name_message("observation mode", observation, OBSERVATION_MODES)
         )
 
 

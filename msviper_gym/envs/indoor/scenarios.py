@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, UnknownScenarioError, unknown_name_message
 from msviper_gym.resources import scenario_path
 from msviper_gym.sensors import LidarSpec
 
@@ -49,6 +49,9 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 1
+#: The file an :class:`~msviper_gym.envs.indoor.IndoorEnv` built directly (not by ``gym.make``)
+#: reads; ``gym.make`` passes the ``scenario_file`` that ``registry.toml`` names.
+DEFAULT_SCENARIO_FILE = "indoor.toml"
 
 Range = tuple[float, float]
 Count = tuple[int, int]
@@ -56,13 +59,6 @@ Count = tuple[int, int]
 
 class ScenarioError(MsviperError, ValueError):
     """A scenario file (or a scenario table given in code) is malformed."""
-
-
-class UnknownScenarioError(MsviperError, KeyError):
-    """A scenario name that the scenario file does not define."""
-
-    def __str__(self) -> str:  # KeyError would print the message with quotes around it
-        return str(self.args[0]) if self.args else ""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -169,10 +165,7 @@ def _choice(*options: str):
     def check(where: str, value: Any) -> str:
         text = _str(where, value)
         if text not in options:
-            raise ScenarioError(
-                f"{where}: expected one of {list(options)}, got {value!r}."
-                + did_you_mean(text, options)
-            )
+            raise ScenarioError(unknown_name_message("value", value, options, where=where))
         return text
 
     return check
@@ -194,8 +187,7 @@ def _table(where: str, value: Any, schema: Mapping[str, Checker], required: bool
     for key in value:
         if key not in schema:
             raise ScenarioError(
-                f"{where}: unknown key {key!r}; expected some of {list(schema)}."
-                + did_you_mean(key, schema)
+                unknown_name_message("key", key, schema, where=where, expected="some of")
             )
     if required:
         missing = [k for k in schema if k not in value]
@@ -413,8 +405,7 @@ class ScenarioSet:
             for name in names:
                 if name not in self.scenarios:
                     raise ScenarioError(
-                        f"{self.source}: {group} names unknown scenario {name!r}; "
-                        f"defined: {self.names}." + did_you_mean(name, self.names)
+                        unknown_name_message("scenario", name, self.names, where=f"{self.source}: {group}")
                     )
         if self.timesteps and len(self.timesteps) != len(self.curriculum):
             raise ScenarioError(
@@ -437,8 +428,7 @@ class ScenarioSet:
             return self.scenarios[name]
         except (KeyError, TypeError):
             raise UnknownScenarioError(
-                f"unknown scenario {name!r} in {self.source}; expected one of {self.names}."
-                + did_you_mean(str(name), self.names)
+                unknown_name_message("scenario", name, self.names, context=f"in {self.source}")
             ) from None
 
     def capacity(self) -> tuple[int, int, int]:
@@ -549,8 +539,7 @@ def _check_scenario_table(where: str, table: Any) -> dict[str, Any]:
             checked[key] = _table(f"{where}.{key}", value, schema, required=False)
         else:
             raise ScenarioError(
-                f"{where}: unknown key {key!r}; expected some of {_scenario_keys()}."
-                + did_you_mean(key, _scenario_keys())
+                unknown_name_message("key", key, _scenario_keys(), where=where, expected="some of")
             )
     return checked
 
@@ -598,8 +587,7 @@ def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> Scenario
     for key in data:
         if key not in _TOP:
             raise ScenarioError(
-                f"{source}: unknown top-level key {key!r}; expected some of {list(_TOP)}."
-                + did_you_mean(key, _TOP)
+                unknown_name_message("top-level key", key, _TOP, where=source, expected="some of")
             )
     version = data.get("schema_version", SCHEMA_VERSION)
     if version != SCHEMA_VERSION:
@@ -656,7 +644,7 @@ def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
     if isinstance(path, ScenarioSet):
         return path
     if path is None:
-        resolved = scenario_path("indoor")
+        resolved = scenario_path(DEFAULT_SCENARIO_FILE)
     else:
         resolved = Path(path)
         if not resolved.is_file() and resolved.suffix in ("", ".toml") and len(resolved.parts) == 1:
