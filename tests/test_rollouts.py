@@ -320,3 +320,29 @@ def test_indoor_native_vector_env_matches_the_process_backend() -> None:
     s = a.summary()
     assert s["success_rate"] is not None and s["collision_rate"] is not None
     assert a.obs.shape[1] == 213
+
+
+def test_step_recordings_are_the_same_sequential_and_batched() -> None:
+    """Executed velocities and info entries are kept per step on either runner; snapshots need
+    each env alone, so the engine steps one env at a time when asked for them."""
+    from msviper_gym.rollouts import StepRecording, StudentActor, run_vectorized
+
+    actor = StudentActor(DecisionTree(feature=[-1], threshold=[0.0], left=[-1], right=[-1],
+                                      action=[1], n_features=4))
+    factory = GymEnvFactory("CartPole-v1", vectorization="sync")
+    extra = StepRecording(info_keys=("missing",))
+    with RolloutEngine("inprocess") as engine:
+        batched = engine.run(actor, factory, None, [3, 4], 50, env_seed=3, extra=extra)
+        snap = StepRecording(snapshot=_cart_position)
+        one_by_one = engine.run(actor, factory, None, [3, 4], 50, env_seed=3, extra=snap)
+    for a, b in zip(batched, one_by_one, strict=True):
+        np.testing.assert_array_equal(a.actions, b.actions)
+        assert a.extra["info"]["missing"] == [None] * a.length
+        assert len(b.extra["snapshots"]) == b.length + 1
+        assert b.extra["snapshots"][0] == pytest.approx(b.obs[0][0])
+    with pytest.raises(ValueError, match="snapshots need one env"):
+        run_vectorized(actor, factory.make_vec(None, 2, 0), [0, 1], [0, 1], 5, extra=snap)
+
+
+def _cart_position(env: gym.Env) -> float:
+    return float(env.unwrapped.state[0])
