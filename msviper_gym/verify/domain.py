@@ -196,7 +196,7 @@ class Domain:
         with np.errstate(over="ignore", invalid="ignore"):
             ok = np.all(np.isfinite(X), axis=1)
             ok &= np.all(X.astype(np.float32).astype(np.float64) == X, axis=1)
-        ok &= np.all((X >= self.low) & (X <= self.high), axis=1)
+        ok &= np.all((self.low <= X) & (self.high >= X), axis=1)
         ints = self.kind != REAL
         ok &= np.all(X[:, ints] == np.round(X[:, ints]), axis=1)
         return ok

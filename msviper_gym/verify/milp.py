@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import Bounds, LinearConstraint, milp
 
-from msviper_gym.verify.compile import CompiledProperty, CompiledSpec, region_contains
+from msviper_gym.verify.compile import CompiledProperty, CompiledSpec
 from msviper_gym.verify.domain import REAL, Domain
 from msviper_gym.verify.engine import (
     HOLDS,
@@ -53,8 +53,10 @@ __all__ = [
     "MARGIN",
     "interval_feasible",
     "leaf_problem",
-    "vertex_witnesses", "lp_result", "lp_violations",
+    "lp_result",
+    "lp_violations",
     "region_is_feasible",
+    "vertex_witnesses",
 ]
 
 #: Relative margin by which linear rows are relaxed (to prove infeasibility) or tightened (to find
@@ -253,6 +255,21 @@ def region_is_feasible(cp: CompiledProperty, dom: Domain) -> bool:
     return status != INFEASIBLE
 
 
+def _f32(x: NDArray[np.float64] | None) -> NDArray[np.float32]:
+    return np.zeros(0, dtype=np.float32) if x is None else x.astype(np.float32)
+
+
+def _confirmed(tree: Any, cp: CompiledProperty, dom: Domain, v: Violation) -> Violation | None:
+    """``v`` when its witness passes the exact check, else ``None``."""
+    if v.witness.shape[0] != dom.n_features:
+        return None
+    try:
+        check_witness(tree, cp, dom, v)
+    except WitnessError:
+        return None
+    return v
+
+
 def lp_violations(
     tree: Any, cp: CompiledProperty, boxes: LeafBoxes, compiled: CompiledSpec,
     rows: NDArray[np.int64],
@@ -274,22 +291,14 @@ def lp_violations(
         if status == INFEASIBLE:
             continue
         label = names[a] if a < len(names) else str(a)
-
-        def confirmed(x: NDArray[np.float64] | None) -> Violation | None:
-            if x is None:
-                return None
-            cand = Violation(cp.name, leaf, a, label, lb, ub, x.astype(np.float32), "lp", -1)
-            try:
-                check_witness(tree, cp, dom, cand)
-            except WitnessError:
-                return None
-            return cand
-
-        v = confirmed(x)
+        v = _confirmed(tree, cp, dom, Violation(cp.name, leaf, a, label, lb, ub, _f32(x), "lp", -1))
         if v is None and cp.A.shape[0]:
             for shift in (0.0, -1.0):  # the exact rows, then rows tightened by the margin
                 status, x = _solve(cp, dom, lb, ub, action, shift)
-                v = confirmed(x) if status == FEASIBLE else None
+                if status == FEASIBLE:
+                    v = _confirmed(
+                        tree, cp, dom, Violation(cp.name, leaf, a, label, lb, ub, _f32(x), "lp", -1)
+                    )
                 if v is not None:
                     break
         if v is not None:
