@@ -299,10 +299,16 @@ def evaluate_trials(
     per_scenario = isinstance(max_steps, Mapping)
     if env_info is None:
         env_info = probe_env(factory, scenarios, seed=first_seed)
-    steps = {
-        sc: int(max_steps[sc]) if per_scenario else env_info.max_steps(sc, max_steps)  # type: ignore[index]
-        for sc in scenarios
-    }
+    if per_scenario:
+        missing = [sc for sc in scenarios if sc not in max_steps]  # type: ignore[operator]
+        if missing:
+            raise EvaluationError(
+                f"max_steps gives no step cap for scenario {missing[0]!r}; it has "
+                f"{list(max_steps)}"  # type: ignore[arg-type]
+            )
+        steps = {sc: int(max_steps[sc]) for sc in scenarios}  # type: ignore[index]
+    else:
+        steps = {sc: env_info.max_steps(sc, max_steps) for sc in scenarios}  # type: ignore[arg-type]
     angular = angular_fractions(env_info.action_table)
     extra = StepRecording(
         velocity="velocity" in asked,

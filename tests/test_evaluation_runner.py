@@ -325,3 +325,8 @@ def test_bad_requests_are_named() -> None:
         evaluate(tree, make_env, None, 3, seeds=[1, 2])
     with pytest.raises(ValueError, match="n_episodes"):
         evaluate(tree, make_env, None, 0)
+    with pytest.raises(EvaluationError, match="no step cap for scenario 'b'; it has \\['a'\\]"):
+        evaluate_trials(tree, make_env, trials_of("b", [1]), max_steps={"a": 5})
+    info = probe_env(make_env, "a")  # a given cap needs no horizon of an unprobed scenario
+    assert evaluate_trials(tree, make_env, trials_of("b", [1]), max_steps=4,
+                           env_info=info).episodes[0]["length"] <= 4

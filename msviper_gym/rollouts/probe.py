@@ -106,7 +106,9 @@ class EnvInfo:
     def max_steps(self, scenario: str | None, max_steps: int | None = None) -> int:
         """The step cap of an episode in ``scenario``: ``max_steps`` if given, else the
         horizon, else :data:`DEFAULT_MAX_STEPS`."""
-        return int(max_steps or self.horizon(scenario) or DEFAULT_MAX_STEPS)
+        if max_steps:
+            return int(max_steps)
+        return int(self.horizon(scenario) or DEFAULT_MAX_STEPS)
 
 
 def _scenario_list(scenarios: Any) -> list[str | None]:
