@@ -3,7 +3,12 @@
 >>> from msviper_gym.distill import make_distiller
 >>> d = make_distiller("msviper", scenarios=["empty", "static", "crowd"], run_dir="runs/a")
 >>> d.fit(expert, env_id="MSViper/Indoor-v0")                            # doctest: +SKIP
->>> d.tree_, d.history_[-1]["nodes"], d.best_index_                      # doctest: +SKIP
+>>> d.tree_, d.policy_, d.history_[-1]["fidelity"], d.best_index_          # doctest: +SKIP
+
+``tree_`` is the selected :class:`~msviper_gym.tree.DecisionTree`, ``policy_`` the same tree as
+an SB3 policy. The presets (:mod:`msviper_gym.distill.presets`) share one budget, one capacity
+(:mod:`msviper_gym.distill.capacity`) and one selection; the per-stage weights w_e and the
+hold-out split are in :mod:`msviper_gym.distill.sampling`.
 
 Names load on first use, so that the light parts (weighting, dataset) can be imported without
 scikit-learn's start-up cost.
@@ -15,6 +20,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
+    from msviper_gym.distill.capacity import CAPACITY_GRID, DEFAULT_MAX_LEAF_NODES, CapacityError
     from msviper_gym.distill.dataset import AggregatedDataset, Chunk, ChunkFileError
     from msviper_gym.distill.distiller import (
         ROLLOUT_POLICIES,
@@ -24,7 +30,13 @@ if TYPE_CHECKING:  # pragma: no cover
         DistillerParamError,
         derive_seed,
     )
-    from msviper_gym.distill.presets import PRESETS, UnknownPresetError, make_distiller
+    from msviper_gym.distill.presets import (
+        DEFAULT_BUDGET,
+        PRESETS,
+        SHARED,
+        UnknownPresetError,
+        make_distiller,
+    )
     from msviper_gym.distill.rundir import (
         ConfigMismatchError,
         CorruptRunError,
@@ -32,6 +44,7 @@ if TYPE_CHECKING:  # pragma: no cover
         RunDir,
         RunDirError,
     )
+    from msviper_gym.distill.sampling import STAGE_WEIGHT_RULES, StageWeightError
     from msviper_gym.distill.weighting import (
         WEIGHTINGS,
         UnknownWeightingError,
@@ -42,6 +55,13 @@ if TYPE_CHECKING:  # pragma: no cover
     )
 
 _LAZY = {
+    "CAPACITY_GRID": "capacity",
+    "DEFAULT_MAX_LEAF_NODES": "capacity",
+    "CapacityError": "capacity",
+    "DEFAULT_BUDGET": "presets",
+    "SHARED": "presets",
+    "STAGE_WEIGHT_RULES": "sampling",
+    "StageWeightError": "sampling",
     "AggregatedDataset": "dataset",
     "Chunk": "dataset",
     "ChunkFileError": "dataset",
@@ -68,12 +88,18 @@ _LAZY = {
 }
 
 __all__ = [
+    "CAPACITY_GRID",
+    "DEFAULT_BUDGET",
+    "DEFAULT_MAX_LEAF_NODES",
     "PRESETS",
     "ROLLOUT_POLICIES",
     "SELECTIONS",
+    "SHARED",
+    "STAGE_WEIGHT_RULES",
     "WEIGHTINGS",
     "WEIGHT_APPLICATIONS",
     "AggregatedDataset",
+    "CapacityError",
     "Chunk",
     "ChunkFileError",
     "ConfigMismatchError",
@@ -83,6 +109,7 @@ __all__ = [
     "ResumeState",
     "RunDir",
     "RunDirError",
+    "StageWeightError",
     "UnknownPresetError",
     "UnknownWeightingError",
     "WeightingError",

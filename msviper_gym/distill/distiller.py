@@ -4,15 +4,21 @@
 :meth:`Distiller.fit` validates them and runs, top to bottom::
 
     D <- {}
-    for scenario e in E:                         # scenarios, in order (repetition allowed)
-        for i in 1..N:                           # n_iter
-            D_i <- M trajectories of length l_t in e, acted by the expert / the student /
-                   a beta-mixture (rollout_policy), labelled by the expert (DAgger)
+    for stage e in E:                            # scenarios, in order (repetition allowed)
+        for i in 1..N_e:                         # n_iter, or the budget's share of stage e
+            D_i <- M trajectories of length l_t in e, acted by the expert / the current tree /
+                   a beta-mixture (rollout_policy), every state labelled by the expert (DAgger)
             D   <- D ∪ D_i                       # appended to disk when run_dir is set
-            D'  <- n_s samples drawn from D      # sample_size, capped by max_samples
-            tree_i <- CART(D', sample_weight=w)  # weighting: none / q_gap / logprob_gap
+            D'  <- n_s samples drawn from D      # stage e's share w_e (stage_weights), minus
+                                                 # the held-out trajectories (holdout_fraction)
+            tree_i <- CART(D', sample_weight=w)  # weighting: none / q_gap / logprob_top2 / ...
+                                                 # capacity: max_leaf_nodes (or "auto")
+            fidelity_i <- agreement with the expert on the held-out trajectories
             evaluate tree_i for n_cv trials      # held-out seeds, eval_scenarios
     return the best tree_i by mean episode reward (selection: best-of-all or successive halving)
+
+The run's size is either N iterations per stage (``n_iter``) or a *budget*: ``budget``
+expert-labelled trajectories for the whole run, the same for every method (see ``budget``).
 
 Every random number of iteration ``t`` comes from seeds derived from ``(seed, t)``, never from a
 generator carried between iterations, and the student an iteration acts with is the previous
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -32,10 +39,24 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.base import BaseEstimator
 
+from msviper_gym.distill.capacity import (
+    CAPACITY_GRID,
+    CapacityError,
+    check_capacity,
+    check_capacity_grid,
+    fidelity,
+)
 from msviper_gym.distill.dataset import AggregatedDataset, Chunk
 from msviper_gym.distill.rundir import RunDir, RunDirError
+from msviper_gym.distill.sampling import (
+    StageWeightError,
+    check_stage_weights,
+    draw_training_set,
+    holdout_mask,
+    stage_weights,
+)
 from msviper_gym.distill.weighting import check_weighting, resolve_weighting, weights_from_gap
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.evaluation import angular_fractions, episode_metrics, summarize
 from msviper_gym.experts import Expert, as_expert
 from msviper_gym.rollouts import (
@@ -68,6 +89,8 @@ ROLLOUT_POLICIES = ("expert", "student", "beta")
 SELECTIONS = ("best", "halving")
 WEIGHT_APPLICATIONS = ("sample_weight", "resample")
 SCENARIO_SUBSETS = ("all", "final")
+#: ``n_trajectories`` value: the whole budget in one iteration per stage (behaviour cloning).
+ALL_TRAJECTORIES = "all"
 CRITERIA = ("gini", "entropy", "log_loss")
 
 # Seed streams (see derive_seed). Training episodes get seeds below _TRAIN_SPAN (+ M), evaluation
@@ -83,10 +106,7 @@ class DistillerParamError(MsviperError, ValueError):
 
 def _choice(name: str, value: Any, valid: Sequence[str]) -> None:
     if value not in valid:
-        raise DistillerParamError(
-            f"{name}={value!r} is not valid; expected one of {list(valid)}."
-            + did_you_mean(str(value), valid)
-        )
+        raise DistillerParamError(unknown_name_message(name, value, valid))
 
 
 def _positive_int(name: str, value: Any, *, allow_none: bool = False, minimum: int = 1) -> None:
@@ -108,17 +128,29 @@ class Distiller(BaseEstimator):
     scenario_subset:
         ``"all"`` uses E as given; ``"final"`` only its last scenario (SSVIPER, VIPER, BC).
     n_iter:
-        Iterations per scenario [N].
+        Iterations per scenario [N]; ``None``: 10 (our default; the paper does not give N for
+        Table I), or derived from ``budget``.
     n_trajectories:
-        Trajectories collected per iteration [M].
+        Trajectories collected per iteration [M] (our default 10), or ``"all"``: the whole
+        ``budget`` in ``n_iter`` (default 1) iterations per stage, as behaviour cloning does.
+    budget:
+        Expert-labelled trajectories of the whole run, all stages together; ``None``: no
+        budget (``n_iter`` x M per stage). With a budget and an integer M, the run has
+        ``budget / M`` iterations, spread evenly over the stages of E, any remainder going to
+        the last stages (so the final stage never has fewer); ``n_iter`` must then be ``None``.
+        Every preset uses the same budget, so every method labels the same number of
+        trajectories (their sample counts differ with episode lengths and are recorded per
+        stage in ``history_``).
     trajectory_length:
         Steps per trajectory at most [l_t]; ``None``: the env's ``max_episode_steps`` (else 1000).
     sample_size:
-        Samples drawn from D to train each tree [n_s]; ``None``: all of D.
+        Samples drawn from D to train each tree [n_s] (our default 30,000: the paper gives
+        30,000 for Table II only); ``None``: all of D.
     max_samples:
         Cap on the training set drawn from D (VIPER's 200,000); ``None``: no cap.
     n_eval_episodes:
-        Evaluation trials per candidate tree [n_cv], spread round-robin over ``eval_scenarios``
+        Evaluation trials per candidate tree [n_cv] (our default 20), spread round-robin over
+        ``eval_scenarios``
         and reset with held-out seeds (never used for training); the same seeds for every
         candidate.
     eval_scenarios:
@@ -127,21 +159,38 @@ class Distiller(BaseEstimator):
     eval_max_steps:
         Step cap of an evaluation episode; ``None``: the env's ``max_episode_steps``, else l_t.
     rollout_policy:
-        Who acts while collecting: ``"expert"`` (MSVIPER), ``"student"`` (VIPER: the expert in
-        the first iteration, the latest tree after), or ``"beta"`` (DAgger's mixture).
+        Who acts while collecting: ``"expert"`` (behaviour cloning), ``"student"`` (DAgger as
+        in VIPER: the expert in the run's first iteration, the latest tree after, across stage
+        boundaries too), or ``"beta"`` (DAgger's mixture).
     beta:
         For ``"beta"``: probability that the expert acts at a step. A number ``b`` gives DAgger's
         schedule ``beta_t = b ** t`` (t = iteration, so the first is all expert); a sequence
         gives ``beta_t = beta[min(t, len - 1)]``.
     weighting:
-        ``"none"``, ``"q_gap"`` (DQN), ``"logprob_gap"`` (PPO/A2C) or ``"auto"`` (by the
-        expert's capability); see :mod:`msviper_gym.distill.weighting`.
+        ``"none"``, ``"q_gap"`` (max - min Q, DQN), ``"logprob_top2"`` (the gap between the
+        expert's two most likely actions, PPO/A2C), ``"logprob_range"`` (max - min
+        log-probability) or ``"auto"`` (``q_gap`` or ``logprob_top2`` by the expert's
+        capability); see :mod:`msviper_gym.rollouts.labels`.
     weight_epsilon:
         Floor of every weight, so no state gets weight 0.
     weight_application:
         ``"sample_weight"`` (weights passed to CART's ``fit``) or ``"resample"`` (D' drawn
         with probability proportional to weight, with replacement, as VIPER's code does).
-    max_depth, min_samples_leaf, max_leaf_nodes, criterion, ccp_alpha:
+    stage_weights:
+        The per-scenario weights w_e: each stage's share of D'. ``"linear"`` (w_e grows with
+        the stage's position, the final stage largest), ``"uniform"``, ``"data"`` (D' uniform
+        over D: no stage weights) or one positive number per stage of E; see
+        :mod:`msviper_gym.distill.sampling`.
+    holdout_fraction:
+        Share of each iteration's trajectories held out of training to measure each
+        candidate's fidelity (agreement with the expert); 0: none.
+    max_leaf_nodes:
+        Capacity: at most this many leaves, ``None`` (grown to purity) or ``"auto"`` (the
+        value of ``capacity_grid`` with the best hold-out fidelity, per candidate); see
+        :mod:`msviper_gym.distill.capacity`.
+    capacity_grid:
+        The leaf counts ``"auto"`` chooses from.
+    max_depth, min_samples_leaf, criterion, ccp_alpha:
         CART settings (:class:`sklearn.tree.DecisionTreeClassifier`).
     selection:
         ``"best"``: every candidate gets ``n_eval_episodes`` trials, the best mean reward wins
@@ -163,17 +212,23 @@ class Distiller(BaseEstimator):
     Attributes (after ``fit``)
     ----------
     tree_:
-        :class:`~msviper_gym.policy.TreePolicy` of the selected tree.
+        The selected :class:`~msviper_gym.tree.DecisionTree` (as scikit-learn names a fitted
+        tree).
+    policy_:
+        The selected tree as an SB3 policy (:class:`~msviper_gym.policy.TreePolicy`).
     decision_tree_:
-        The selected :class:`~msviper_gym.tree.DecisionTree`.
+        Deprecated alias of ``tree_`` (kept for one release).
     best_index_:
         Index of the selected candidate (= iteration).
     candidates_:
         Every iteration's tree.
     history_:
-        One dict per iteration (scenario, iteration, samples, nodes, depth, times, evaluation).
+        One dict per iteration: scenario, stage, trajectories, samples, the stages' weights
+        w_e and sample counts (``stages``), capacity, hold-out fidelity, nodes, depth, times,
+        evaluation.
     selection_:
-        How the winner was chosen (trials and mean reward of each candidate).
+        How the winner was chosen: trials and mean reward per round, and per candidate its
+        mean reward, fidelity, capacity, nodes, depth, per-stage samples and w_e.
     dataset_:
         Summary of the aggregated dataset D.
     scenarios_, eval_scenarios_, weighting_:
@@ -185,8 +240,9 @@ class Distiller(BaseEstimator):
         *,
         scenarios: Sequence[str | None] | None = None,
         scenario_subset: str = "all",
-        n_iter: int = 10,
-        n_trajectories: int = 10,
+        n_iter: int | None = None,
+        n_trajectories: int | str = 10,
+        budget: int | None = None,
         trajectory_length: int | None = None,
         sample_size: int | None = 30_000,
         max_samples: int | None = None,
@@ -198,9 +254,12 @@ class Distiller(BaseEstimator):
         weighting: str = "none",
         weight_epsilon: float = 1e-3,
         weight_application: str = "sample_weight",
+        stage_weights: str | Sequence[float] = "data",
+        holdout_fraction: float = 0.0,
         max_depth: int | None = None,
         min_samples_leaf: int = 1,
-        max_leaf_nodes: int | None = None,
+        max_leaf_nodes: int | str | None = None,
+        capacity_grid: Sequence[int] = CAPACITY_GRID,
         criterion: str = "gini",
         ccp_alpha: float = 0.0,
         selection: str = "best",
@@ -215,6 +274,7 @@ class Distiller(BaseEstimator):
         self.scenario_subset = scenario_subset
         self.n_iter = n_iter
         self.n_trajectories = n_trajectories
+        self.budget = budget
         self.trajectory_length = trajectory_length
         self.sample_size = sample_size
         self.max_samples = max_samples
@@ -226,9 +286,12 @@ class Distiller(BaseEstimator):
         self.weighting = weighting
         self.weight_epsilon = weight_epsilon
         self.weight_application = weight_application
+        self.stage_weights = stage_weights
+        self.holdout_fraction = holdout_fraction
         self.max_depth = max_depth
         self.min_samples_leaf = min_samples_leaf
         self.max_leaf_nodes = max_leaf_nodes
+        self.capacity_grid = capacity_grid
         self.criterion = criterion
         self.ccp_alpha = ccp_alpha
         self.selection = selection
@@ -251,8 +314,44 @@ class Distiller(BaseEstimator):
             check_backend(self.backend)
         except MsviperError as exc:
             raise DistillerParamError(str(exc)) from None
-        for name in ("n_iter", "n_trajectories", "n_eval_episodes", "min_samples_leaf"):
+        for name in ("n_eval_episodes", "min_samples_leaf"):
             _positive_int(name, getattr(self, name))
+        _positive_int("n_iter", self.n_iter, allow_none=True)
+        _positive_int("budget", self.budget, allow_none=True)
+        if self.n_trajectories != ALL_TRAJECTORIES:
+            if isinstance(self.n_trajectories, str):
+                raise DistillerParamError(
+                    f"n_trajectories={self.n_trajectories!r} is not valid; expected an integer "
+                    f">= 1 or {ALL_TRAJECTORIES!r} (the whole budget in one iteration per stage)"
+                )
+            _positive_int("n_trajectories", self.n_trajectories)
+        elif self.budget is None:
+            raise DistillerParamError(
+                "n_trajectories='all' needs a budget (the number of trajectories to collect)"
+            )
+        if self.budget is not None and self.n_iter is not None and (
+            self.n_trajectories != ALL_TRAJECTORIES
+        ):
+            raise DistillerParamError(
+                f"give n_iter or budget, not both (n_iter={self.n_iter!r}, budget="
+                f"{self.budget!r}): a budget sets the iterations as budget / n_trajectories"
+            )
+        try:
+            check_capacity(self.max_leaf_nodes)
+            check_capacity_grid(self.capacity_grid)
+            check_stage_weights(self.stage_weights)
+        except (CapacityError, StageWeightError) as exc:
+            raise DistillerParamError(str(exc)) from None
+        h = self.holdout_fraction
+        if isinstance(h, bool) or not isinstance(h, int | float) or not 0 <= h < 1:
+            raise DistillerParamError(
+                f"holdout_fraction={h!r} is not valid; expected a number in [0, 1)"
+            )
+        if self.max_leaf_nodes == "auto" and not h > 0:
+            raise DistillerParamError(
+                "max_leaf_nodes='auto' chooses by hold-out fidelity and needs holdout_fraction "
+                f"> 0 (got {h!r}), e.g. 0.1"
+            )
         for name in (
             "trajectory_length",
             "sample_size",
@@ -263,7 +362,6 @@ class Distiller(BaseEstimator):
             "max_depth",
         ):
             _positive_int(name, getattr(self, name), allow_none=True)
-        _positive_int("max_leaf_nodes", self.max_leaf_nodes, allow_none=True, minimum=2)
         _positive_int("seed", self.seed, minimum=0)
         if not (isinstance(self.weight_epsilon, int | float) and self.weight_epsilon > 0):
             raise DistillerParamError(f"weight_epsilon must be > 0, got {self.weight_epsilon!r}")
@@ -350,7 +448,11 @@ class Distiller(BaseEstimator):
             e: int(self.eval_max_steps or env.horizons[e] or self.trajectory_length or 1000)
             for e in eval_scenarios
         }
-        plan = [(scenario, i) for scenario in scenarios for i in range(self.n_iter)]
+        plan = self._plan(scenarios)
+        try:
+            w_stage = stage_weights(self.stage_weights, len(scenarios))
+        except StageWeightError as exc:
+            raise DistillerParamError(str(exc)) from None
         n_first = self._first_round_trials(len(plan))
         config = self._pinned_config(
             scenarios,
@@ -390,7 +492,7 @@ class Distiller(BaseEstimator):
             Progress(disable=not self.verbose, transient=False) as progress,
         ):
             task = progress.add_task("distilling", total=len(plan), completed=len(trees))
-            for t, (scenario, i) in enumerate(plan):
+            for t, (scenario, i, stage, m) in enumerate(plan):
                 if t < len(trees):
                     continue  # committed before the interruption
                 t0 = time.perf_counter()
@@ -401,7 +503,7 @@ class Distiller(BaseEstimator):
                     actor,
                     factory,
                     scenario,
-                    [rollout_seed + k for k in range(self.n_trajectories)],
+                    [rollout_seed + k for k in range(m)],
                     l_t[scenario],
                     env_seed=rollout_seed,
                 )
@@ -417,12 +519,38 @@ class Distiller(BaseEstimator):
                         "scenario": scenario,
                         "rollout_seed": rollout_seed,
                         "actor": actor.name,
+                        "stage": stage,
+                        "n_trajectories": m,
                     },
                 )
                 dataset.append(chunk)
-                # 3. draw D' (n_s samples) and 4. fit CART on it
-                X, y, w = self._draw(dataset, weighting, derive_seed(self.seed, _STREAM_SAMPLE, t))
-                clf = self._cart(derive_seed(self.seed, _STREAM_CART, t)).fit(X, y, sample_weight=w)
+                # 3. draw D' (n_s samples, stage weights w_e, without the hold-out) and
+                # 4. fit CART on it, at the capacity (or each capacity of the grid for "auto")
+                X, y, w, draw = self._draw(
+                    dataset,
+                    weighting,
+                    derive_seed(self.seed, _STREAM_SAMPLE, t),
+                    stage_of_row=np.concatenate(
+                        [np.full(len(c), plan[k][2], dtype=np.int64) for k, c in enumerate(dataset)]
+                    ),
+                    n_stages=len(scenarios),
+                    scenarios=scenarios,
+                    weights=w_stage,
+                )
+                X_hold, y_hold, _ = dataset.take(draw.holdout_rows)
+                search = []
+                for capacity in self._capacities():
+                    clf = self._cart(derive_seed(self.seed, _STREAM_CART, t), capacity)
+                    clf.fit(X, y, sample_weight=w)
+                    fid = (
+                        fidelity(clf.predict(X_hold), y_hold, draw.holdout_weight)
+                        if len(y_hold)
+                        else None
+                    )
+                    search.append((capacity, fid, clf))
+                capacity, fid, clf = max(
+                    search, key=lambda c: (-1.0 if c[1] is None else c[1], -search.index(c))
+                )
                 tree = _to_tree(
                     clf,
                     env.feature_names,
@@ -447,11 +575,27 @@ class Distiller(BaseEstimator):
                     "iteration": t,
                     "scenario": scenario,
                     "scenario_iteration": i,
+                    "stage": stage,
                     "rollout_policy": actor.name,
                     "rollout_seed": rollout_seed,
+                    "n_trajectories": m,
                     "new_samples": len(chunk),
                     "samples": len(dataset),
                     "train_samples": int(X.shape[0]),
+                    "holdout_samples": len(y_hold),
+                    "stages": draw.stages,
+                    "max_leaf_nodes": capacity,
+                    "capacity_rule": "auto" if self.max_leaf_nodes == "auto" else "fixed",
+                    "fidelity": fid,
+                    "capacity_search": [
+                        {
+                            "max_leaf_nodes": c,
+                            "fidelity": f,
+                            "nodes": int(k.tree_.node_count),
+                            "depth": int(k.get_depth()),
+                        }
+                        for c, f, k in search
+                    ],
                     "nodes": int(clf.tree_.node_count),
                     "leaves": int(clf.get_n_leaves()),
                     "depth": int(clf.get_depth()),
@@ -477,19 +621,34 @@ class Distiller(BaseEstimator):
                 if self.verbose:
                     progress.console.print(
                         f"[{t + 1}/{len(plan)}] {scenario} #{i}: {len(dataset)} samples, "
-                        f"{record['nodes']} nodes, depth {record['depth']}, "
+                        f"{record['nodes']} nodes, depth {record['depth']}, fidelity "
+                        f"{'n/a' if fid is None else f'{fid:.3f}'}, "
                         f"reward/ts {record['reward_per_timestep']:.3f}, "
                         f"mean reward {record['mean_reward']:.2f}"
                     )
             # 6. select the best candidate
             best, selection = self._select(engine, trees, trial_cache, n_first, ctx)
+            selection["candidates"] = [
+                {
+                    "index": t,
+                    "scenario": row["scenario"],
+                    "trials": len(trial_cache[t]),
+                    "mean_reward": float(np.mean([tr["reward"] for tr in trial_cache[t]])),
+                    "fidelity": row.get("fidelity"),
+                    "max_leaf_nodes": row.get("max_leaf_nodes"),
+                    "nodes": row["nodes"],
+                    "depth": row["depth"],
+                    "stages": row.get("stages"),
+                }
+                for t, row in enumerate(history)
+            ]
 
         from msviper_gym.policy import TreePolicy
 
         self.candidates_ = trees
         self.best_index_ = int(best)
-        self.decision_tree_ = trees[best]
-        self.tree_ = TreePolicy.from_tree(trees[best], env.spaces)
+        self.tree_ = trees[best]
+        self.policy_ = TreePolicy.from_tree(trees[best], env.spaces)
         self.history_ = history
         self.selection_ = selection
         self.dataset_ = dataset.summary()
@@ -509,6 +668,18 @@ class Distiller(BaseEstimator):
                 },
             )
         return self
+
+    @property
+    def decision_tree_(self) -> Any:
+        """Deprecated alias of :attr:`tree_` (the selected DecisionTree); use ``tree_``, and
+        ``policy_`` for the SB3 policy."""
+        warnings.warn(
+            "Distiller.decision_tree_ is deprecated; use tree_ (the DecisionTree) and policy_ "
+            "(the TreePolicy)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.tree_
 
     # ------------------------------------------------------------------ the steps
     def _resolve_scenarios(self, factory: Any) -> list[str | None]:
@@ -561,33 +732,89 @@ class Distiller(BaseEstimator):
         beta = self._beta_at(t)
         return BetaMixture(expert, student, beta) if beta < 1.0 else ExpertActor(expert)
 
+    def _plan(self, scenarios: list[Any]) -> list[tuple[Any, int, int, int]]:
+        """The iterations: ``(scenario, iteration within the stage, stage, trajectories)``."""
+        n_stages = len(scenarios)
+        if self.budget is None:
+            per_stage = [int(self.n_iter or 10)] * n_stages
+            m = [int(self.n_trajectories)] * n_stages
+            return [(e, i, p, m[p]) for p, e in enumerate(scenarios) for i in range(per_stage[p])]
+        budget = int(self.budget)
+        if self.n_trajectories == ALL_TRAJECTORIES:
+            n = int(self.n_iter or 1)
+            if budget % (n * n_stages):
+                raise DistillerParamError(
+                    f"budget={budget} does not split into {n_stages} stage(s) x n_iter={n} "
+                    "equal iterations; choose a multiple of their product"
+                )
+            each = budget // (n * n_stages)
+            return [(e, i, p, each) for p, e in enumerate(scenarios) for i in range(n)]
+        m = int(self.n_trajectories)
+        total, rest = divmod(budget, m)
+        if rest or total < n_stages:
+            raise DistillerParamError(
+                f"budget={budget} must be a multiple of n_trajectories={m} with at least one "
+                f"iteration per stage ({n_stages} stages: budget >= {m * n_stages})"
+            )
+        base, extra = divmod(total, n_stages)
+        per_stage = [base + (1 if p >= n_stages - extra else 0) for p in range(n_stages)]
+        return [(e, i, p, m) for p, e in enumerate(scenarios) for i in range(per_stage[p])]
+
+    def _capacities(self) -> list[Any]:
+        if self.max_leaf_nodes == "auto":
+            return list(check_capacity_grid(self.capacity_grid))
+        return [self.max_leaf_nodes]
+
     def _draw(
-        self, dataset: AggregatedDataset, weighting: str, seed: int
-    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float64] | None]:
-        """``D'``: the rows of D a tree is trained on, and their sample weights."""
+        self,
+        dataset: AggregatedDataset,
+        weighting: str,
+        seed: int,
+        *,
+        stage_of_row: NDArray[np.int64] | None = None,
+        n_stages: int = 1,
+        scenarios: Sequence[Any] = (None,),
+        weights: NDArray[np.float64] | None = None,
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float64] | None, Any]:
+        """``D'``: the rows of D a tree is trained on, their sample weights, and the
+        :class:`~msviper_gym.distill.sampling.Draw` (hold-out rows and per-stage counts)."""
         n = len(dataset)
         caps = [c for c in (self.sample_size, self.max_samples) if c is not None]
-        n_draw = min(caps) if caps else n
         rng = np.random.default_rng(seed)
         gap = dataset.gaps() if weighting != "none" else None
-        weights = weights_from_gap(gap, n, float(self.weight_epsilon)) if gap is not None else None
-        if weights is not None and self.weight_application == "resample":
-            rows = np.sort(rng.choice(n, size=n_draw, replace=True, p=weights / weights.sum()))
-            X, y, _ = dataset.take(rows)
-            return X, y, None
-        rows = None if n_draw >= n else np.sort(rng.choice(n, size=n_draw, replace=False))
-        X, y, _ = dataset.take(rows)
-        w = None if weights is None else (weights if rows is None else weights[rows])
-        return X, y, w
+        gap_w = weights_from_gap(gap, n, float(self.weight_epsilon)) if gap is not None else None
+        held = (
+            holdout_mask(
+                dataset,
+                float(self.holdout_fraction),
+                int(self.seed),
+                [int(c.meta.get("iteration", k)) for k, c in enumerate(dataset)],
+            )
+            if self.holdout_fraction
+            else np.zeros(n, dtype=bool)
+        )
+        draw = draw_training_set(
+            stage_of_row=np.zeros(n, np.int64) if stage_of_row is None else stage_of_row,
+            n_stages=n_stages,
+            scenarios=list(scenarios),
+            weights=weights,
+            gap_weights=gap_w,
+            held_out=held,
+            n_draw=min(caps) if caps else None,
+            resample=self.weight_application == "resample",
+            rng=rng,
+        )
+        X, y, _ = dataset.take(draw.rows if draw.rows is not None else np.flatnonzero(~held))
+        return X, y, draw.sample_weight, draw
 
-    def _cart(self, seed: int) -> Any:
+    def _cart(self, seed: int, max_leaf_nodes: Any = None) -> Any:
         from sklearn.tree import DecisionTreeClassifier
 
         return DecisionTreeClassifier(
             criterion=self.criterion,
             max_depth=self.max_depth,
             min_samples_leaf=self.min_samples_leaf,
-            max_leaf_nodes=self.max_leaf_nodes,
+            max_leaf_nodes=max_leaf_nodes,
             ccp_alpha=self.ccp_alpha,
             random_state=seed,
         )

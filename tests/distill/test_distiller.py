@@ -18,6 +18,7 @@ from msviper_gym.distill import (
     make_distiller,
 )
 from msviper_gym.errors import MsviperError
+from msviper_gym.experts import as_expert
 from msviper_gym.rollouts import GymEnvFactory, UnknownScenarioError
 
 SMALL = dict(
@@ -110,9 +111,11 @@ def test_algorithm_1_aggregates_over_scenarios_and_picks_the_best() -> None:
     assert d.best_index_ == int(np.argmax(means))
     assert d.eval_scenarios_ == ["short", "long"]  # distinct scenarios of E
     assert [t["scenario"] for t in h[0]["eval_trials"]] == ["short", "long"]  # round robin
-    assert len(d.candidates_) == 6 and d.decision_tree_ is d.candidates_[d.best_index_]
+    assert len(d.candidates_) == 6 and d.tree_ is d.candidates_[d.best_index_]
     obs = np.random.default_rng(0).normal(scale=0.1, size=(50, 4)).astype(np.float32)
-    np.testing.assert_array_equal(d.tree_.predict(obs)[0], d.decision_tree_.predict(obs))
+    np.testing.assert_array_equal(d.policy_.predict(obs)[0], d.tree_.predict(obs))
+    with pytest.warns(DeprecationWarning, match="use tree_"):
+        assert d.decision_tree_ is d.tree_
     assert d.dataset_["n_samples"] == h[-1]["samples"]
     assert set(d.dataset_["samples_per_scenario"]) == {"short", "long"}
     assert d.scenarios_ == ["short", "long", "short"] and d.weighting_ == "none"
@@ -157,8 +160,6 @@ def test_default_scenarios_come_from_the_factory_or_the_env_default() -> None:
 
 # ---------------------------------------------------------------------------- rollouts, weights
 def test_viper_uses_student_rollouts_dagger_labels_and_auto_weighting(tmp_path) -> None:
-    from msviper_gym.experts import as_expert
-
     expert = as_expert(balance, log_probs=balance_logits)
     d = make_distiller(
         "viper",
@@ -170,12 +171,13 @@ def test_viper_uses_student_rollouts_dagger_labels_and_auto_weighting(tmp_path) 
         run_dir=str(tmp_path / "run"),
     ).fit(expert, factory())
     assert d.scenarios_ == ["long"]  # one scenario: the final
-    assert d.weighting_ == "logprob_gap"
+    assert d.weighting_ == "logprob_top2"
     assert [r["rollout_policy"] for r in d.history_] == ["expert", "student", "student"]
     chunk = Chunk.load(tmp_path / "run" / "data" / "iter_00002.npz")
     obs = chunk.obs()
     np.testing.assert_array_equal(chunk.labels, balance(obs))  # labelled by the expert
     np.testing.assert_array_equal(chunk.columns["actions"], d.candidates_[1].predict(obs))
+    # top-2 gap of two actions: |log π(a1) - log π(a2)| = |2z|
     np.testing.assert_allclose(chunk.gap, np.abs(10 * (obs[:, 2] + 0.5 * obs[:, 3])), rtol=1e-4)
     q_expert = as_expert(balance, q_values=balance_logits)
     assert (
@@ -208,24 +210,169 @@ def test_training_set_draw_and_weights() -> None:
     )
     X_all = data.take()[0]
     d = Distiller(sample_size=30, weight_epsilon=0.05)
-    X, _y, w = d._draw(data, "q_gap", seed=1)
+    X, _y, w, draw = d._draw(data, "q_gap", seed=1)
     assert X.shape == (30, 3) and w.shape == (30,)
+    assert draw.stages[0]["drawn"] == 30 and len(draw.holdout_rows) == 0
     rows = [int(np.flatnonzero((X_all == x).all(1))[0]) for x in X]
     assert len(set(rows)) == 30  # without replacement
     np.testing.assert_allclose(w, np.maximum(np.linspace(0, 1, 100)[rows], 0.05), rtol=1e-6)
-    X2, _, _w2 = d._draw(data, "q_gap", seed=1)
+    X2 = d._draw(data, "q_gap", seed=1)[0]
     np.testing.assert_array_equal(X, X2)  # seeded
     assert Distiller(sample_size=None)._draw(data, "none", seed=0)[0].shape == (100, 3)
     assert Distiller(sample_size=None, max_samples=20)._draw(data, "none", seed=0)[0].shape == (
         20,
         3,
     )
-    Xr, _, wr = Distiller(sample_size=500, weight_application="resample")._draw(
+    Xr, _, wr, _ = Distiller(sample_size=500, weight_application="resample")._draw(
         data, "q_gap", seed=0
     )
-    assert Xr.shape == (500, 3) and wr is None  # with replacement, weights in the draw
+    # with replacement, weights in the draw; no more rows than D has (VIPER's min(max, |D|))
+    assert Xr.shape == (100, 3) and wr is None
     picked = [int(np.flatnonzero((X_all == x).all(1))[0]) for x in Xr]
     assert np.mean(picked) > 60  # heavier rows are drawn more often
+
+
+def _two_stage_data(n0: int = 300, n1: int = 100) -> AggregatedDataset:
+    rng = np.random.default_rng(1)
+    chunks = []
+    for t, n in enumerate((n0, n1)):
+        chunks.append(
+            Chunk.from_arrays(
+                rng.normal(size=(n, 2)) + 10 * t,
+                rng.integers(0, 2, n),
+                columns={"episode": np.arange(n) % 10},
+                episodes={"seed": np.arange(10)},
+                meta={"iteration": t},
+            )
+        )
+    return AggregatedDataset(chunks)
+
+
+def test_stage_weights_set_each_stage_share_of_d_prime() -> None:
+    data = _two_stage_data()
+    stage = np.repeat([0, 1], [300, 100])
+    d = Distiller(sample_size=4000, stage_weights="linear")
+    from msviper_gym.distill.sampling import stage_weights
+
+    w = stage_weights("linear", 2)
+    np.testing.assert_allclose(w, [1 / 3, 2 / 3])
+    np.testing.assert_allclose(stage_weights("linear", 4), [0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_allclose(stage_weights([1, 3], 2), [0.25, 0.75])
+    assert stage_weights("data", 3) is None
+    X, _, _, draw = d._draw(
+        data, "none", seed=0, stage_of_row=stage, n_stages=2, scenarios=["a", "b"], weights=w
+    )
+    # D' is as large as D (400 rows), drawn with replacement: about 1/3 from a, 2/3 from b
+    assert X.shape[0] == 400
+    share_b = float(np.mean(X[:, 0] > 5))
+    assert 0.6 < share_b < 0.73
+    assert [(s["scenario"], round(s["weight"], 3), s["samples"]) for s in draw.stages] == [
+        ("a", 0.333, 300),
+        ("b", 0.667, 100),
+    ]
+    # "data" keeps D's own proportions (3:1)
+    X, _, _, draw = Distiller(sample_size=None)._draw(
+        data, "none", seed=0, stage_of_row=stage, n_stages=2, scenarios=["a", "b"]
+    )
+    assert float(np.mean(X[:, 0] > 5)) == 0.25 and draw.stages[1]["weight"] == 0.25
+
+
+def test_holdout_is_whole_trajectories_never_trained_on() -> None:
+    data = _two_stage_data()
+    d = Distiller(sample_size=None, holdout_fraction=0.2, seed=3)
+    where = dict(stage_of_row=np.repeat([0, 1], [300, 100]), n_stages=2, scenarios=["a", "b"])
+    X, _, _, draw = d._draw(data, "none", seed=0, **where)
+    episode = np.concatenate([c.columns["episode"] for c in data])
+    chunk = np.repeat([0, 1], [300, 100])
+    pairs = zip(chunk[draw.holdout_rows], episode[draw.holdout_rows], strict=True)
+    held = {(int(c), int(e)) for c, e in pairs}
+    assert len(held) == 4  # 2 of the 10 trajectories of each chunk
+    for c in (0, 1):  # whole trajectories: every row of a held-out episode is held out
+        rows = np.flatnonzero(chunk == c)
+        out = np.isin(episode[rows], [e for cc, e in held if cc == c])
+        assert out.sum() == np.isin(rows, draw.holdout_rows).sum()
+    assert X.shape[0] == 400 - len(draw.holdout_rows)
+    again = d._draw(data, "none", seed=5, **where)[3]
+    np.testing.assert_array_equal(again.holdout_rows, draw.holdout_rows)  # by (seed, iteration)
+
+
+def test_budget_is_spread_over_stages_final_stages_first() -> None:
+    d = Distiller(budget=10, n_trajectories=2)
+    plan = d._plan(["a", "b", "c"])  # 5 iterations: a 1, b 2, c 2
+    assert [(e, m) for e, _, _, m in plan] == [("a", 2), ("b", 2), ("b", 2), ("c", 2), ("c", 2)]
+    assert [p for _, _, p, _ in plan] == [0, 1, 1, 2, 2]
+    assert Distiller(budget=12, n_trajectories="all")._plan(["a", "b"]) == [
+        ("a", 0, 0, 6),
+        ("b", 0, 1, 6),
+    ]
+    assert len(Distiller(n_iter=3)._plan(["a", "b"])) == 6  # no budget: N per stage
+    with pytest.raises(DistillerParamError, match="multiple of n_trajectories=4"):
+        Distiller(budget=10, n_trajectories=4)._plan(["a"])
+    with pytest.raises(DistillerParamError, match="at least one iteration per stage"):
+        Distiller(budget=2, n_trajectories=2)._plan(["a", "b"])
+
+
+def test_budget_run_labels_the_budget_and_records_it() -> None:
+    d = Distiller(**{**SMALL, "n_iter": None}, budget=6, scenarios=["short", "long"])
+    d.fit(balance, factory())
+    assert [r["scenario"] for r in d.history_] == ["short", "long", "long"]
+    assert sum(r["n_trajectories"] for r in d.history_) == 6
+    assert d.dataset_["n_episodes"] == 6
+
+
+def test_capacity_auto_picks_the_best_hold_out_fidelity() -> None:
+    expert = as_expert(balance, log_probs=balance_logits)
+    d = Distiller(
+        **{**SMALL, "max_depth": None, "n_iter": 2, "n_trajectories": 4},
+        scenarios=["long"],
+        weighting="auto",
+        holdout_fraction=0.25,
+        max_leaf_nodes="auto",
+        capacity_grid=[2, 4, 16],
+    ).fit(expert, factory())
+    for row in d.history_:
+        search = row["capacity_search"]
+        assert [c["max_leaf_nodes"] for c in search] == [2, 4, 16]
+        best = max(search, key=lambda c: c["fidelity"])  # first of the best: the smallest
+        assert row["max_leaf_nodes"] == best["max_leaf_nodes"]
+        assert row["fidelity"] == best["fidelity"] and row["nodes"] == best["nodes"]
+        assert row["nodes"] <= 2 * row["max_leaf_nodes"] - 1
+        assert row["holdout_samples"] > 0 and row["capacity_rule"] == "auto"
+    cand = d.selection_["candidates"]
+    assert [c["fidelity"] for c in cand] == [r["fidelity"] for r in d.history_]
+    assert cand[0]["stages"][0]["scenario"] == "long"
+
+
+def test_fixed_capacity_caps_leaves_and_reports_fidelity() -> None:
+    d = Distiller(
+        **{**SMALL, "max_depth": None}, scenarios=["long"], max_leaf_nodes=3, holdout_fraction=0.5
+    ).fit(balance, factory())
+    assert all(r["leaves"] <= 3 and r["max_leaf_nodes"] == 3 for r in d.history_)
+    assert all(0 <= r["fidelity"] <= 1 for r in d.history_)
+    plain = Distiller(**SMALL, scenarios=["long"]).fit(balance, factory())
+    assert all(r["fidelity"] is None and r["holdout_samples"] == 0 for r in plain.history_)
+
+
+@pytest.mark.parametrize(
+    "settings, match",
+    [
+        ({"max_leaf_nodes": "big"}, r"max_leaf_nodes='big' is not valid; expected an integer >= 2"),
+        ({"max_leaf_nodes": 1}, "max_leaf_nodes=1 is not valid"),
+        ({"max_leaf_nodes": "auto"}, "needs holdout_fraction > 0"),
+        ({"capacity_grid": []}, r"capacity_grid=\[\] is not valid"),
+        ({"stage_weights": "linaer"}, r"stage_weights='linaer' is not valid.*'linear'\?"),
+        ({"stage_weights": [1, -1]}, r"stage_weights=\[1, -1\] is not valid"),
+        ({"stage_weights": [1, 2, 3]}, "has 3 weights but E has 2 stages"),
+        ({"holdout_fraction": 1.0}, r"holdout_fraction=1.0 is not valid; expected a number"),
+        ({"n_trajectories": "most"}, "n_trajectories='most' is not valid"),
+        ({"n_trajectories": "all"}, "needs a budget"),
+        ({"budget": 4}, "give n_iter or budget, not both"),
+    ],
+)
+def test_bad_capacity_weights_and_budget_get_one_line_errors(settings: dict, match: str) -> None:
+    with pytest.raises(DistillerParamError, match=match) as info:
+        Distiller(**{**SMALL, **settings}, scenarios=["short", "long"]).fit(balance, factory())
+    assert "\n" not in str(info.value)
 
 
 def test_halving_selection_spends_trials_on_the_better_half() -> None:
@@ -244,33 +391,88 @@ def test_halving_selection_spends_trials_on_the_better_half() -> None:
 # ---------------------------------------------------------------------------- presets
 def test_presets() -> None:
     with pytest.raises(
-        UnknownPresetError, match=r"'msviper', 'ssviper', 'viper', 'bc'.*Did you mean 'msviper'"
+        UnknownPresetError, match=r"'msviper', 'ssviper', 'viper'.*'bc'.*Did you mean 'msviper'"
     ):
         make_distiller("msvipr")
     with pytest.raises(UnknownPresetError, match="Did you mean 'n_iter'"):
         make_distiller("msviper", n_iters=3)
+    shared = ("budget", "max_leaf_nodes", "holdout_fraction", "n_eval_episodes", "eval_scenarios")
+    for name in ("msviper", "ssviper", "viper", "bc", "bc-aggregated"):
+        d = make_distiller(name)
+        assert tuple(getattr(d, k) for k in shared) == (400, 128, 0.1, 20, "final"), name
+        assert d.selection == "best"
     m = make_distiller("msviper")
-    assert (m.n_iter, m.n_trajectories, m.sample_size, m.n_eval_episodes) == (10, 10, 30_000, 20)
-    assert (m.rollout_policy, m.weighting, m.selection, m.scenario_subset) == (
-        "expert",
-        "none",
-        "best",
-        "all",
-    )
-    v = make_distiller("viper")
-    assert (v.n_iter, v.rollout_policy, v.weighting, v.max_samples) == (
-        80,
+    assert (m.n_iter, m.n_trajectories, m.sample_size) == (None, 10, 30_000)
+    assert (m.rollout_policy, m.weighting, m.stage_weights, m.scenario_subset) == (
         "student",
         "auto",
-        200_000,
+        "linear",
+        "all",
     )
-    assert make_distiller("msviper", n_iter=3).n_iter == 3
+    ss = make_distiller("ssviper")
+    assert ss.scenario_subset == "final" and ss.rollout_policy == "student"
+    v = make_distiller("viper")
+    assert (v.weight_application, v.max_depth, v.max_samples, v.sample_size) == (
+        "resample",
+        12,
+        200_000,
+        None,
+    )
+    ref = make_distiller("viper-reference")
+    assert (ref.n_iter, ref.budget, ref.max_leaf_nodes, ref.selection) == (80, None, None, "halving")
+    bca = make_distiller("bc-aggregated")
+    assert (bca.rollout_policy, bca.weighting, bca.stage_weights) == ("expert", "none", "data")
+    # overriding the run's size drops the budget
+    small = make_distiller("msviper", n_iter=3)
+    assert (small.n_iter, small.budget) == (3, None)
+    assert make_distiller("msviper", budget=40).budget == 40
     ss = make_distiller("ssviper", **{**SMALL, "n_iter": 1}, scenarios=["short", "long"]).fit(
-        balance, factory()
+        as_expert(balance, log_probs=balance_logits), factory()
     )
     assert ss.scenarios_ == ["long"] and len(ss.history_) == 1
     bc = make_distiller("bc", n_trajectories=2, n_eval_episodes=1).fit(balance, factory())
-    assert len(bc.history_) == 1 and bc.history_[0]["train_samples"] == bc.history_[0]["samples"]
+    assert len(bc.history_) == 1 and bc.history_[0]["n_trajectories"] == 2
+    bc = make_distiller("bc", budget=4, n_eval_episodes=1, holdout_fraction=0).fit(
+        balance, factory()
+    )
+    assert len(bc.history_) == 1 and bc.history_[0]["n_trajectories"] == 4
+    assert bc.history_[0]["train_samples"] == bc.history_[0]["samples"]
+
+
+def test_bc_aggregated_restores_the_former_msviper_exactly() -> None:
+    old = Distiller(**SMALL, scenarios=["short", "long"], seed=2).fit(balance, factory())
+    new = make_distiller(
+        "bc-aggregated",
+        **SMALL,
+        scenarios=["short", "long"],
+        seed=2,
+        max_leaf_nodes=None,
+        eval_scenarios="all",
+        holdout_fraction=0,
+    ).fit(balance, factory())
+    assert [t.to_dict() for t in new.candidates_] == [t.to_dict() for t in old.candidates_]
+    assert strip(new.history_) == strip(old.history_)
+
+
+def test_msviper_preset_runs_dagger_over_stages_with_stage_weights() -> None:
+    expert = as_expert(balance, log_probs=balance_logits)
+    d = make_distiller(
+        "msviper",
+        scenarios=["short", "long"],
+        budget=8,
+        n_trajectories=2,
+        trajectory_length=40,
+        n_eval_episodes=2,
+        max_leaf_nodes=4,
+    ).fit(expert, factory())
+    h = d.history_
+    assert [r["scenario"] for r in h] == ["short", "short", "long", "long"]
+    assert [r["rollout_policy"] for r in h] == ["expert", "student", "student", "student"]
+    assert d.weighting_ == "logprob_top2" and d.eval_scenarios_ == ["long"]
+    assert [s["weight"] for s in h[-1]["stages"]] == pytest.approx([1 / 3, 2 / 3])
+    assert [s["weight"] for s in h[0]["stages"]] == [1.0]  # only the stages with samples
+    assert all(r["leaves"] <= 4 and r["fidelity"] is not None for r in h)
+    assert {t["scenario"] for r in h for t in r["eval_trials"]} == {"long"}
 
 
 # ---------------------------------------------------------------------------- env metadata
@@ -293,7 +495,7 @@ def make_tagged(scenario, seed):
 
 def test_layout_and_action_names_reach_the_tree() -> None:
     d = Distiller(**{**SMALL, "n_iter": 1}).fit(balance, make_tagged)
-    tree = d.decision_tree_
+    tree = d.tree_
     assert list(tree.feature_names) == ["x", "v", "theta", "omega"]
     assert list(tree.action_names) == ["left", "right"]
     assert [r["group"] for r in tree.layout] == ["state"] * 4
@@ -359,7 +561,7 @@ def test_process_backend_gives_the_same_distillation() -> None:
     a = Distiller(**settings).fit(balance, factory())
     b = Distiller(**settings, backend="process", n_workers=2).fit(balance, factory())
     assert strip(a.history_) == strip(b.history_)
-    assert a.decision_tree_.to_dict() == b.decision_tree_.to_dict()
+    assert a.tree_.to_dict() == b.tree_.to_dict()
 
 
 @pytest.mark.slow
@@ -371,6 +573,6 @@ def test_ray_backend_distillation() -> None:
         a = Distiller(**settings).fit(balance, factory())
         b = Distiller(**settings, backend="ray", n_workers=1).fit(balance, factory())
         assert strip(a.history_) == strip(b.history_)
-        assert a.decision_tree_.to_dict() == b.decision_tree_.to_dict()
+        assert a.tree_.to_dict() == b.tree_.to_dict()
     finally:
         ray.shutdown()

@@ -81,7 +81,7 @@ def test_layout_of_a_finished_run(finished) -> None:
     assert config["n_iter"] == 2 and config["resolved_scenarios"] == ["short", "long"]
     assert "verbose" not in config and "run_dir" not in config
     best = DecisionTree.load(path / "best_tree.json")
-    assert best.to_dict() == d.decision_tree_.to_dict()
+    assert best.to_dict() == d.tree_.to_dict()
     chunk = Chunk.load(path / "data" / "iter_00001.npz")
     assert chunk.meta["iteration"] == 1 and chunk.meta["scenario"] == "short"
     np.testing.assert_array_equal(chunk.labels, balance(chunk.obs()))

@@ -1,4 +1,4 @@
-"""Sample weighting: none, Q-gap (VIPER), log-probability gap, the epsilon floor, names."""
+"""Sample weighting: none, Q-gap (VIPER), the log-probability gaps, the epsilon floor, names."""
 
 from __future__ import annotations
 
@@ -34,10 +34,30 @@ def test_q_gap_is_max_minus_min_q() -> None:
     np.testing.assert_allclose(gap, [2.0, 0.0, 5.0])
 
 
-def test_logprob_gap_uses_normalised_log_probabilities() -> None:
-    gap = expert_gap(pi_expert(), np.zeros((3, 1)), "logprob_gap")
+def test_logprob_range_uses_normalised_log_probabilities() -> None:
+    gap = expert_gap(pi_expert(), np.zeros((3, 1)), "logprob_range")
     # a shift of all logits leaves log-probability differences unchanged
     np.testing.assert_allclose(gap, [2.0, 0.0, 5.0], rtol=1e-6)
+    # the former name is the same weighting
+    np.testing.assert_array_equal(expert_gap(pi_expert(), np.zeros((3, 1)), "logprob_gap"), gap)
+    assert check_weighting("logprob_gap") == "logprob_range"
+
+
+def test_logprob_top2_is_the_gap_between_the_two_most_likely_actions() -> None:
+    gap = expert_gap(pi_expert(), np.zeros((3, 1)), "logprob_top2")
+    # rows of Q as log-probabilities: [1, 3, 2] -> 3 - 2; [5, 5, 5] -> 0; [-1, 0.5, 4] -> 3.5
+    np.testing.assert_allclose(gap, [1.0, 0.0, 3.5], rtol=1e-6)
+    # an unlikely third action does not make the expert look confident (unlike the range)
+    lp = np.log(np.array([[0.5, 0.49, 0.01]]))
+    sure = as_expert(lambda obs: np.zeros(len(obs), int), log_probs=lambda obs: lp[: len(obs)])
+    assert expert_gap(sure, np.zeros((1, 1)), "logprob_top2")[0] < 0.03
+    assert expert_gap(sure, np.zeros((1, 1)), "logprob_range")[0] > 3.9
+
+
+def test_weighting_names_import_from_the_rollouts_layer_too() -> None:
+    from msviper_gym.rollouts import labels
+
+    assert labels.expert_gap is expert_gap and labels.resolve_weighting is resolve_weighting
 
 
 def test_none_gives_no_gap_and_uniform_weights() -> None:
@@ -70,19 +90,20 @@ def test_unknown_weighting_lists_valid_names_and_suggests() -> None:
     with pytest.raises(UnknownWeightingError) as info:
         check_weighting("q-gap")
     message = str(info.value)
-    assert "'q_gap'" in message and "Did you mean 'q_gap'" in message and "logprob_gap" in message
+    assert message.startswith("unknown weighting 'q-gap'; expected one of")
+    assert "'q_gap'" in message and "Did you mean 'q_gap'" in message and "logprob_top2" in message
     assert isinstance(info.value, MsviperError) and isinstance(info.value, ValueError)
 
 
 def test_auto_picks_from_the_expert_capability() -> None:
     assert resolve_weighting("auto", q_expert()) == "q_gap"
-    assert resolve_weighting("auto", pi_expert()) == "logprob_gap"
+    assert resolve_weighting("auto", pi_expert()) == "logprob_top2"
     with pytest.raises(WeightingError, match="neither"):
         resolve_weighting("auto", as_expert(lambda obs: np.zeros(len(obs), int)))
 
 
 def test_weighting_the_expert_cannot_supply_is_refused_with_a_hint() -> None:
-    with pytest.raises(WeightingError, match="use 'logprob_gap'"):
+    with pytest.raises(WeightingError, match="use 'logprob_top2'"):
         resolve_weighting("q_gap", pi_expert())
     with pytest.raises(WeightingError, match="use 'q_gap'"):
         resolve_weighting("logprob_gap", q_expert())
