@@ -1,12 +1,21 @@
-"""Register the envs listed in ``registry.toml`` with Gymnasium.
+"""Register the envs listed in ``registry.toml`` with Gymnasium, and answer questions about them.
 
 Gymnasium 1.x no longer discovers env entry points by itself, so ``import msviper_gym`` calls
 :func:`register_envs`. Registration is idempotent: an id that is already registered with the
 same specification is left alone, so importing twice (or calling this again) changes nothing.
+
+The registry is the one source of an env's configuration. Its ``scenario_file`` is handed to the
+entry point as the ``scenario_file`` keyword (so ``gym.make`` builds the env from the file the
+registry names), and :func:`scenario_set` reads the same file with the env family's own reader
+(the ``load_scenarios`` of the entry point's module) for anyone who needs the scenario names,
+the curriculum or its budgets without building an env::
+
+    scenario_set("MSViper/Indoor-v0").curriculum   # ('empty', 'static', 'pedestrians', 'crowd')
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +23,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from msviper_gym.errors import RegistryError, unknown_name_message
 from msviper_gym.resources import registry_path
 
 if sys.version_info >= (3, 11):
@@ -21,7 +31,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["EnvRecord", "RegistryError", "load_registry", "register_envs"]
+__all__ = ["EnvRecord", "RegistryError", "env_record", "load_registry", "register_envs", "scenario_set"]
 
 _REQUIRED = ("id", "entry_point")
 _OPTIONAL = (
@@ -32,10 +42,6 @@ _OPTIONAL = (
     "kwargs",
     "notes",
 )
-
-
-class RegistryError(ValueError):
-    """``registry.toml`` (or a registry given by the user) is malformed."""
 
 
 @dataclass(frozen=True)
@@ -52,11 +58,28 @@ class EnvRecord:
     notes: str = ""
 
     def spec_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments handed to the entry point by ``gym.make``."""
+        """Keyword arguments handed to the entry point by ``gym.make``: ``kwargs``, plus
+        ``scenario_file`` and ``scenario`` (the default) when the record names them."""
         kwargs = dict(self.kwargs)
+        if self.scenario_file is not None:
+            kwargs.setdefault("scenario_file", self.scenario_file)
         if self.default_scenario is not None:
             kwargs.setdefault("scenario", self.default_scenario)
         return kwargs
+
+    def scenarios(self) -> Any:
+        """The parsed ``scenario_file``, read by the ``load_scenarios`` of the entry point's
+        module (the reader the env itself uses); ``None`` when the record names no file."""
+        if self.scenario_file is None:
+            return None
+        module = importlib.import_module(self.entry_point.partition(":")[0])
+        reader = getattr(module, "load_scenarios", None)
+        if reader is None:
+            raise RegistryError(
+                f"{self.id}: names scenario_file {self.scenario_file!r} but its entry point's "
+                f"module {module.__name__} has no load_scenarios(path) to read it"
+            )
+        return reader(self.scenario_file)
 
 
 def load_registry(path: str | Path | None = None) -> list[EnvRecord]:
@@ -79,11 +102,13 @@ def load_registry(path: str | Path | None = None) -> list[EnvRecord]:
         missing = [k for k in _REQUIRED if k not in table]
         if missing:
             raise RegistryError(f"{where}: missing required key(s) {missing}")
-        unknown = set(table) - set(_REQUIRED) - set(_OPTIONAL)
+        unknown = sorted(set(table) - set(_REQUIRED) - set(_OPTIONAL))
         if unknown:
             raise RegistryError(
-                f"{where} ({table['id']}): unknown key(s) {sorted(unknown)}; "
-                f"expected some of {list(_REQUIRED + _OPTIONAL)}"
+                unknown_name_message(
+                    "key", unknown[0], _REQUIRED + _OPTIONAL, where=f"{where} ({table['id']})",
+                    expected="some of",
+                )
             )
         for key in ("entry_point", "vector_entry_point"):
             value = table.get(key)
@@ -94,6 +119,10 @@ def load_registry(path: str | Path | None = None) -> list[EnvRecord]:
         seen.add(table["id"])
         records.append(EnvRecord(**table))
     return records
+
+
+#: The records registered so far, by id (filled by :func:`register_envs`).
+_RECORDS: dict[str, EnvRecord] = {}
 
 
 def register_envs(path: str | Path | None = None) -> list[str]:
@@ -111,8 +140,10 @@ def register_envs(path: str | Path | None = None) -> list[str]:
                     f"env id {record.id!r} is already registered with entry point "
                     f"{existing.entry_point!r}; msviper-gym's registry wants {record.entry_point!r}"
                 )
+            _RECORDS.setdefault(record.id, record)
             ids.append(record.id)
             continue
+        _RECORDS[record.id] = record
         gym.register(
             id=record.id,
             entry_point=record.entry_point,
@@ -122,3 +153,27 @@ def register_envs(path: str | Path | None = None) -> list[str]:
         )
         ids.append(record.id)
     return ids
+
+
+def env_record(env_id: str) -> EnvRecord:
+    """The registry record of ``env_id`` (registered from ``registry.toml`` or a user registry);
+    an id that no registry lists raises :class:`RegistryError` with the nearest one."""
+    if not _RECORDS:
+        register_envs()
+    plain = env_id.rpartition(":")[2]  # gym.make's "module:id" form
+    try:
+        return _RECORDS[plain]
+    except KeyError:
+        raise RegistryError(
+            unknown_name_message("env id", env_id, sorted(_RECORDS), context="in msviper-gym's registry")
+        ) from None
+
+
+def scenario_set(env_id: str) -> Any:
+    """The scenario set of a registered env (its names, ``curriculum``, ``timesteps`` ...), read
+    from the registry's ``scenario_file`` without building an env; ``None`` for an id that no
+    msviper-gym registry lists or whose record names no scenario file."""
+    if not _RECORDS:
+        register_envs()
+    record = _RECORDS.get(env_id.rpartition(":")[2])
+    return record.scenarios() if record is not None else None

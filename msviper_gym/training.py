@@ -30,7 +30,8 @@ from typing import Any
 
 import gymnasium as gym
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
+from msviper_gym.registration import scenario_set
 
 __all__ = [
     "DEFAULT_PPO_KWARGS",
@@ -85,15 +86,11 @@ class TrainResult:
 
 
 def _scenario_set(env_id: str) -> Any:
-    """The scenario set (``env.unwrapped.scenarios``) of a registered env."""
-    env = gym.make(env_id)
-    try:
-        scenarios = getattr(env.unwrapped, "scenarios", None)
-    finally:
-        env.close()
+    """The scenario set of a registered env, as the registry's ``scenario_file`` gives it."""
+    scenarios = scenario_set(env_id)
     if scenarios is None:
         raise TrainingError(
-            f"{env_id} has no scenario set (env.unwrapped.scenarios); curriculum training "
+            f"{env_id} names no scenario_file in msviper-gym's registry; curriculum training "
             "needs an env whose scenarios come from a scenario file"
         )
     return scenarios
@@ -132,9 +129,7 @@ def curriculum_stages(
     order = list(order) if order is not None else default_order
     for name in order:
         if name not in known:
-            raise TrainingError(
-                f"unknown scenario {name!r} for {env_id}; known: {known}." + did_you_mean(name, known)
-            )
+            raise TrainingError(unknown_name_message("scenario", name, known, context=f"for {env_id}"))
     if isinstance(timesteps, int):
         budgets = [timesteps] * len(order)
     elif isinstance(timesteps, Mapping):

@@ -14,18 +14,17 @@ and ``ray`` backends). :class:`GymEnvFactory` is the factory for registered Gymn
 from __future__ import annotations
 
 import importlib
-import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
 
-from msviper_gym.errors import MsviperError, did_you_mean
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 only
-    import tomli as tomllib
+from msviper_gym.errors import (
+    MsviperError,
+    UnknownScenarioError,
+    did_you_mean,
+    unknown_name_message,
+)
 
 __all__ = [
     "VECTORIZATIONS",
@@ -51,13 +50,6 @@ class EnvFactoryError(MsviperError, ValueError):
     """An env factory or env id cannot produce the env asked for."""
 
 
-class UnknownScenarioError(MsviperError, KeyError):
-    """A scenario name the factory does not know."""
-
-    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
-        return str(self.args[0]) if self.args else ""
-
-
 def _split_id(env_id: str) -> str:
     """Import the module of a ``"module:Namespace/Name-vN"`` id and return the plain id."""
     if ":" in env_id:
@@ -65,26 +57,6 @@ def _split_id(env_id: str) -> str:
         importlib.import_module(module)
         return plain
     return env_id
-
-
-def _curriculum_from_toml(path: Any) -> list[str] | None:
-    """Read the scenario order from an ``envs/*.toml`` file (``None`` if it lists none)."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
-        return None
-    cur = data.get("curriculum")
-    if isinstance(cur, dict):
-        cur = cur.get("order", cur.get("stages"))
-    if isinstance(cur, list) and all(isinstance(x, str) for x in cur):
-        return list(cur)
-    for key in ("scenario", "scenarios", "stage", "stages"):
-        table = data.get(key)
-        if isinstance(table, dict):
-            return list(table)
-        if isinstance(table, list) and all(isinstance(t, dict) and "name" in t for t in table):
-            return [t["name"] for t in table]
-    return None
 
 
 class GymEnvFactory:
@@ -113,10 +85,7 @@ class GymEnvFactory:
         **kwargs: Any,
     ) -> None:
         if vectorization not in VECTORIZATIONS:
-            raise EnvFactoryError(
-                f"unknown vectorization {vectorization!r}; expected one of {list(VECTORIZATIONS)}."
-                + did_you_mean(vectorization, VECTORIZATIONS)
-            )
+            raise EnvFactoryError(unknown_name_message("vectorization", vectorization, VECTORIZATIONS))
         self.env_id = env_id
         self.scenarios = (
             {k: dict(v) for k, v in scenarios.items()} if scenarios is not None else None
@@ -145,8 +114,7 @@ class GymEnvFactory:
                 return kwargs
             if scenario not in self.scenarios:
                 raise UnknownScenarioError(
-                    f"unknown scenario {scenario!r} for {self.env_id}; expected one of "
-                    f"{list(self.scenarios)}." + did_you_mean(scenario, self.scenarios)
+                    unknown_name_message("scenario", scenario, self.scenarios, context=f"for {self.env_id}")
                 )
             kwargs.update(self.scenarios[scenario])
         elif scenario is not None:
@@ -157,17 +125,10 @@ class GymEnvFactory:
         """The scenarios in curriculum order, when the factory or the env declares them."""
         if self.scenarios is not None:
             return list(self.scenarios)
-        try:
-            from msviper_gym.registration import load_registry
-            from msviper_gym.resources import scenario_path
+        from msviper_gym.registration import scenario_set
 
-            plain = _split_id(self.env_id)
-            for record in load_registry():
-                if record.id == plain and record.scenario_file:
-                    return _curriculum_from_toml(scenario_path(record.scenario_file))
-        except (OSError, ValueError):
-            return None
-        return None
+        scenarios = scenario_set(_split_id(self.env_id))
+        return list(scenarios.curriculum) if scenarios is not None else None
 
     def horizon(self, scenario: str | None) -> int | None:
         """``max_episode_steps`` of the env made for ``scenario`` (``None`` if unbounded)."""
