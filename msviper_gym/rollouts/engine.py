@@ -377,7 +377,7 @@ def label(
     expert: Expert, obs: NDArray[Any], weighting: str = "none"
 ) -> tuple[NDArray[np.int64], NDArray[np.float32] | None]:
     """The expert's actions for ``obs`` and the weighting's raw gaps (``None`` for ``none``)."""
-    from msviper_gym.distill.weighting import expert_gap
+    from msviper_gym.rollouts.labels import expert_gap
 
     labels = np.asarray(expert.act(obs), dtype=np.int64)
     return labels, expert_gap(expert, obs, weighting)
@@ -421,7 +421,7 @@ def collect(
     backend, n_workers:
         See :class:`RolloutEngine`; ``engine`` reuses a running one instead.
     """
-    from msviper_gym.distill.weighting import resolve_weighting
+    from msviper_gym.rollouts.labels import resolve_weighting
 
     if n_trajectories < 1:
         raise ValueError(f"n_trajectories must be >= 1, got {n_trajectories}")
