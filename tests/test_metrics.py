@@ -1,4 +1,5 @@
-"""Target metrics and the tree-modification efficiencies (msviper_gym.metrics)."""
+"""The pure metric functions (msviper_gym.metrics): the oscillation rule, per-episode metrics and
+their summary, the target metrics, vibration and the tree-modification efficiencies."""
 
 from __future__ import annotations
 
@@ -9,17 +10,21 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from msviper_gym.actions import EXPANDED_ACTIONS
+from msviper_gym.actions import EXPANDED_ACTIONS, STANDARD_ACTIONS
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.metrics import (
     MetricError,
+    angular_fractions,
     efficiency,
+    episode_metrics,
     freezing_rate,
     mean_abs_delta_omega,
     measure,
     objective_efficiency,
+    oscillation_mask,
     oscillation_rate,
     relative_efficiency,
+    summarize,
     vibration_features,
     vibration_of_states,
     vibration_series,
@@ -37,6 +42,100 @@ def episode(actions, *, success=False, collision=False, timeout=False, omega=Non
     )
 
 
+# ---------------------------------------------------------------------------- the rule
+@pytest.mark.parametrize(
+    "turns, expected",
+    [
+        ([1, 1, 0, -1, -1], [1, 1, 1, 1, 1]),
+        ([-1, -1, 1, 1, 1], [1, 1, 1, 1, 1]),  # the middle turn is free
+        ([1, 1, 0, 1, 1], [0, 0, 0, 0, 0]),  # same direction: no oscillation
+        ([1, 0, 0, -1, -1], [0, 0, 0, 0, 0]),  # first pair not both turning
+        ([1, 1, 0, -1, 0], [0, 0, 0, 0, 0]),
+        ([0, 0, 0, 0, 0], [0, 0, 0, 0, 0]),
+        ([1, 1, -1, -1], [0, 0, 0, 0]),  # shorter than a window
+        ([0, 0.4, 0.4, 0, -1, -1, 0], [0, 1, 1, 1, 1, 1, 0]),  # magnitudes do not matter
+    ],
+)
+def test_oscillation_rule(turns, expected) -> None:
+    np.testing.assert_array_equal(oscillation_mask(np.array(turns)), np.array(expected, bool))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.sampled_from([-1.0, -0.4, 0.0, 0.4, 1.0]), min_size=0, max_size=40))
+def test_oscillation_is_symmetric_and_only_marks_windows(turns: list[float]) -> None:
+    w = np.array(turns)
+    mask = oscillation_mask(w)
+    np.testing.assert_array_equal(mask, oscillation_mask(-w))  # mirror image
+    s = np.sign(w)
+    for t in np.flatnonzero(mask):  # every marked step lies in some oscillating window
+        starts = range(max(0, t - 4), min(t, len(w) - 5) + 1)
+        assert any(
+            s[i] != 0
+            and s[i] == s[i + 1]
+            and s[i + 3] != 0
+            and s[i + 3] == s[i + 4]
+            and s[i] == -s[i + 3]
+            for i in starts
+        )
+
+
+def test_angular_fractions_from_a_table() -> None:
+    np.testing.assert_array_equal(angular_fractions(STANDARD_ACTIONS), [-1, -1, 0, 0, 1, 1])
+    assert angular_fractions(None) is None
+    np.testing.assert_array_equal(angular_fractions(np.array([[1, 0.5], [0, -1]])), [0.5, -1])
+
+
+# ---------------------------------------------------------------------------- per episode
+def recorded(actions, rewards, **kw) -> Episode:
+    defaults = dict(
+        index=0,
+        seed=0,
+        obs=None,
+        terminated=False,
+        truncated=True,
+        cut=False,
+        success=False,
+        collision=False,
+        timeout=True,
+        dt=0.1,
+    )
+    defaults.update(kw)
+    return Episode(actions=np.array(actions), rewards=np.array(rewards, float), **defaults)
+
+
+def test_episode_metrics_of_an_oscillating_freezing_episode() -> None:
+    m = episode_metrics(
+        recorded([1, 1, 3, 5, 5, 2], [0, 0, 0, 0, 0, 3]), angular_fractions(STANDARD_ACTIONS)
+    )
+    assert m["length"] == 6 and m["reward"] == 3.0 and m["reward_per_timestep"] == 0.5
+    assert m["freezing"] is True and m["timeout"] is True
+    assert m["episode_time"] == pytest.approx(0.6) and m["time_unit"] == "s"
+    assert m["oscillating_steps"] == 5 and m["oscillation"] == pytest.approx(5 / 6)
+    # |Δω| over turns -1,-1,0,1,1,0
+    assert m["mean_abs_delta_omega"] == pytest.approx((0 + 1 + 1 + 0 + 1) / 5)
+
+
+def test_success_is_not_freezing_and_unknown_flags_stay_unknown() -> None:
+    assert episode_metrics(recorded([2], [20], success=True, timeout=False))["freezing"] is False
+    m = episode_metrics(
+        recorded([2, 2], [1, 1], success=None, collision=None, timeout=None, dt=None)
+    )
+    assert m["success"] is None and m["freezing"] is None and m["time_unit"] == "steps"
+    assert m["oscillation"] is None and m["mean_abs_delta_omega"] is None
+    assert m["timeout"] is True  # truncated
+
+
+def test_summary_rates() -> None:
+    a = episode_metrics(recorded([2] * 4, [1] * 4, success=True, timeout=False), np.zeros(6))
+    b = episode_metrics(recorded([2] * 6, [0] * 6), np.zeros(6))
+    s = summarize([a, b])
+    assert s["reward_per_timestep"] == pytest.approx(4 / 10)
+    assert s["mean_reward"] == 2.0 and s["success_rate"] == 0.5 and s["freezing_rate"] == 0.5
+    assert s["oscillation_rate"] == 0.0 and s["oscillating_episode_rate"] == 0.0
+    assert summarize([]) == {"n_episodes": 0}
+
+
+# ---------------------------------------------------------------------------- efficiencies
 def test_table_ii_efficiencies_are_reproduced() -> None:
     """Table II: freezing 100 % -> 5 % with N+ = 12 of N1 = 319; oscillation 96 % -> 6 % with
     N+ = 11 of N1 = 1429. The paper prints e_O 0.079 / 0.085 and e_R 25.25 / 121.7."""
