@@ -17,11 +17,7 @@ progress bar and a manifest that says how the expert was made::
 
 from __future__ import annotations
 
-import json
 import os
-import platform
-import subprocess
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -30,6 +26,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from msviper_gym._jsonio import write_json
+from msviper_gym._provenance import command_line, git_commit, package_versions
 from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.registration import scenario_set
 
@@ -146,21 +144,6 @@ def curriculum_stages(
     return [CurriculumStage(name, budget) for name, budget in zip(order, budgets, strict=True)]
 
 
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None
-
-
 def _check_out_dir(out_dir: Path) -> None:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -275,15 +258,15 @@ def train_expert(
         torch.set_num_threads(torch_threads)
 
     manifest: dict[str, Any] = {
-        "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
+        "command": command_line(),
         "env_id": env_id,
         "seed": seed,
-        "commit": _git_commit(),
+        "commit": git_commit(),
         "n_envs": n_envs,
         "ppo": settings,
         "env_kwargs": env_kwargs,
         "stages": [],
-        "versions": _versions(),
+        "versions": package_versions(),
     }
     model: PPO | None = None
     started = time.perf_counter()
@@ -345,24 +328,5 @@ def train_expert(
     model.save(model_path)
     manifest["wall_seconds"] = round(time.perf_counter() - started, 2)
     manifest["model"] = model_path.name
-    manifest_path = out / "manifest.json"
-    manifest_path.write_text(json.dumps(manifest, indent=2, default=str) + "\n", encoding="utf-8")
+    manifest_path = write_json(out / "manifest.json", manifest)
     return TrainResult(model_path=model_path, manifest_path=manifest_path, manifest=manifest)
-
-
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import stable_baselines3
-    import torch
-
-    from msviper_gym import __version__
-
-    return {
-        "msviper_gym": __version__,
-        "python": platform.python_version(),
-        "gymnasium": gymnasium.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "numpy": numpy.__version__,
-    }

@@ -86,7 +86,7 @@ def test_each_stage_continues_the_previous_policy_and_the_manifest_says_so(tmp_p
         assert stage["evaluation"]["n_episodes"] == 2
         assert 0.0 <= stage["evaluation"]["success_rate"] <= 1.0
     assert manifest["seed"] == 3 and manifest["env_id"] == ENV_ID
-    assert {"gymnasium", "stable_baselines3", "torch"} <= set(manifest["versions"])
+    assert {"gymnasium", "stable-baselines3", "torch"} <= set(manifest["versions"])
     from stable_baselines3 import PPO
 
     model = PPO.load(result.model_path)
