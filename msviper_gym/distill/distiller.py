@@ -57,7 +57,7 @@ from msviper_gym.distill.sampling import (
 )
 from msviper_gym.distill.weighting import check_weighting, resolve_weighting, weights_from_gap
 from msviper_gym.errors import MsviperError, unknown_name_message
-from msviper_gym.evaluation import angular_fractions, episode_metrics, summarize
+from msviper_gym.evaluation import evaluate_trials, round_robin, summarize
 from msviper_gym.experts import Expert, as_expert
 from msviper_gym.rollouts import (
     BetaMixture,
@@ -68,8 +68,7 @@ from msviper_gym.rollouts import (
     as_env_factory,
     check_backend,
     describe_factory,
-    env_attr,
-    env_horizon,
+    probe_env,
 )
 from msviper_gym.seeds import EVAL_BASE as _EVAL_BASE
 from msviper_gym.seeds import EVAL_SPAN as _EVAL_SPAN
@@ -482,7 +481,7 @@ class Distiller(BaseEstimator):
             eval_scenarios=eval_scenarios,
             eval_base=eval_base,
             eval_steps=eval_steps,
-            angular=env.angular,
+            info=env.info,
         )
 
         from rich.progress import Progress
@@ -829,33 +828,20 @@ class Distiller(BaseEstimator):
         eval_scenarios: list[Any],
         eval_base: int,
         eval_steps: dict[Any, int],
-        angular: Any,
+        info: Any,
     ) -> list[dict[str, Any]]:
-        """Run evaluation trials ``trials`` of a tree; trial ``k`` runs in scenario
-        ``eval_scenarios[k % S]`` with seed ``eval_base + k // S`` (S = number of scenarios)."""
-        S = len(eval_scenarios)
-        out: dict[int, dict[str, Any]] = {}
-        actor = StudentActor(tree)
-        for s, scenario in enumerate(eval_scenarios):
-            ks = [k for k in trials if k % S == s]
-            if not ks:
-                continue
-            seeds = [eval_base + k // S for k in ks]
-            episodes = engine.run(
-                actor,
-                factory,
-                scenario,
-                seeds,
-                eval_steps[scenario],
-                env_seed=eval_base,
-                record_obs=False,
-            )
-            for k, ep in zip(ks, episodes, strict=True):
-                metrics = episode_metrics(ep, angular)
-                metrics["trial"] = k
-                metrics["scenario"] = scenario
-                out[k] = metrics
-        return [out[k] for k in sorted(out)]
+        """Run evaluation trials ``trials`` of a tree with the evaluation runner; trial ``k``
+        runs in scenario ``eval_scenarios[k % S]`` with seed ``eval_base + k // S`` (S = number
+        of scenarios, :func:`~msviper_gym.evaluation.round_robin`)."""
+        return evaluate_trials(
+            StudentActor(tree),
+            factory,
+            round_robin(eval_scenarios, eval_base, trials),
+            max_steps=eval_steps,
+            env_info=info,
+            engine=engine,
+            env_seed=eval_base,
+        ).labelled_rows()
 
     def _select(
         self,
@@ -907,51 +893,29 @@ class _EnvInfo:
 
     spaces: tuple[Any, Any]
     horizons: dict[Any, int | None]
-    angular: NDArray[np.float64] | None
     action_names: list[str] | None
     feature_names: list[str] | None
     layout: list[dict[str, Any]] | None
+    info: Any  # the rollouts.EnvInfo the evaluation runner reuses
 
 
 def _probe_envs(factory: Any, scenarios: list[Any], expert: Expert, seed: int) -> _EnvInfo:
-    """Make one env per distinct scenario: this checks every scenario name and the expert's
-    spaces before any work, and reads each scenario's horizon; the first scenario's env gives
-    the spaces, the feature layout and the action table."""
-    horizons: dict[Any, int | None] = {}
-    first: dict[str, Any] = {}
-    for scenario in dict.fromkeys(scenarios):
-        probe = factory(scenario, seed)
-        try:
-            expert.check_spaces(probe.observation_space, probe.action_space)
-            horizons[scenario] = env_horizon(probe)
-            if not first:
-                first = dict(
-                    spaces=(probe.observation_space, probe.action_space),
-                    layout=_layout_of(probe),
-                    table=env_attr(probe, "action_table"),
-                )
-        finally:
-            probe.close()
-    layout, table = first["layout"], first["table"]
+    """Make one env per distinct scenario (:func:`~msviper_gym.rollouts.probe_env`): this checks
+    every scenario name and the expert's spaces before any work, and reads each scenario's
+    horizon; the first scenario's env gives the spaces, the feature layout and the action
+    table."""
+    info = probe_env(factory, list(dict.fromkeys(scenarios)), seed=seed)
+    for obs_space, act_space in info.spaces.values():
+        expert.check_spaces(obs_space, act_space)
+    layout = info.layout
     return _EnvInfo(
-        spaces=first["spaces"],
-        horizons=horizons,
-        angular=angular_fractions(table),
-        action_names=list(table.names) if table is not None and hasattr(table, "names") else None,
-        feature_names=list(layout.names)
-        if layout is not None and hasattr(layout, "names")
-        else None,
+        spaces=(info.observation_space, info.action_space),
+        horizons=dict(info.horizons),
+        action_names=info.action_names,
+        feature_names=info.feature_names,
         layout=layout.to_list() if layout is not None and hasattr(layout, "to_list") else None,
+        info=info,
     )
-
-
-def _layout_of(env: Any) -> Any:
-    """The env's feature layout, or ``None`` (also when msviper_gym.layout is unavailable)."""
-    try:
-        from msviper_gym.layout import get_feature_layout
-    except ImportError:
-        return None
-    return get_feature_layout(env)
 
 
 def _to_tree(
