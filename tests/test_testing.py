@@ -1,197 +1,47 @@
-"""The plugin authors' checks (msviper_gym.testing)."""
+"""``msviper_gym.testing``: the plugin authors' checks under the path they import them from."""
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-
-from msviper_gym import plugins
-from msviper_gym.fixes import Modification
-from msviper_gym.plugins import DetectionContext, Finding, Findings, PluginContractError
-from msviper_gym.testing import (
-    PluginCheckError,
-    SyntheticNavEnv,
-    build_tree,
-    check_detector,
-    check_modifier,
-    synthetic_context,
-    synthetic_layout,
-    synthetic_tree,
-)
-from msviper_gym.tree import DecisionTree
-
-BUILTINS = ("freezing", "oscillation", "vibration", "vibration-threshold")
+from msviper_gym import testing
+from msviper_gym.fixes import testing as fixes_testing
 
 
-@pytest.mark.parametrize("name", BUILTINS)
-def test_builtins_pass_their_own_checks(name: str) -> None:
-    findings = check_detector(plugins.get_detector(name))
-    assert findings.detector == name and len(findings) > 0
-    change = check_modifier(plugins.get_modifier(name))
-    assert isinstance(change, Modification) and change.n_plus > 0
+def test_every_name_is_the_fixes_testing_one() -> None:
+    for name in testing.__all__:
+        assert getattr(testing, name) is getattr(fixes_testing, name), name
+    assert set(fixes_testing.__all__) <= set(testing.__all__)
+    assert "re-export" in (testing.__doc__ or "")
 
 
-def test_synthetic_data_is_consistent() -> None:
-    layout = synthetic_layout(extra_groups=["elevation", "grid"])
-    assert layout.groups == ("grid", "goal", "prev_action", "imu", "elevation")
-    assert layout.grid_shape() == (3, 2, 4)
-    tree = synthetic_tree(layout, seed=3)
-    tree.validate()
-    assert tree.n_features == len(layout) and tree.layout == layout.to_list()
-    assert synthetic_tree(layout, seed=3).to_dict() == tree.to_dict()
-    env = SyntheticNavEnv(layout)
-    obs, _ = env.reset(seed=1)
-    assert env.observation_space.contains(obs)
-    for _ in range(30):
-        obs, _, term, trunc, info = env.step(2)
-        if term or trunc:
-            break
-    assert term or trunc
-    assert set(info) >= {"is_success", "collision", "timeout"}
-    ctx = synthetic_context(with_env=False)
-    assert ctx.make_env is None and ctx.layout == synthetic_layout()
+def test_the_checks_run_from_the_old_path() -> None:
+    findings = testing.check_detector(_stop_detector())
+    assert findings.nodes
+    change = testing.check_modifier(_stop_modifier(), detector=_stop_detector())
+    assert change.n_plus > 0
 
 
-class Good:
-    name = "good"
-    description = "flags every stop leaf"
+def _stop_detector():
+    from msviper_gym.plugins import Finding, Findings
 
-    def detect(self, context: DetectionContext) -> Findings:
-        tree = context.tree
-        leaves = np.flatnonzero(tree.is_leaf & (tree.action == 3))
-        return Findings(self.name, [Finding(int(i), "stop") for i in leaves])
+    class Stops:
+        name = "stops"
+        description = "flags the stop leaves"
+
+        def detect(self, context):
+            tree = context.tree
+            return Findings(self.name, [Finding(int(i)) for i in
+                                        (tree.is_leaf & (tree.action == 3)).nonzero()[0]])
+
+    return Stops()
 
 
-def test_a_correct_third_party_detector_passes() -> None:
-    assert check_detector(Good()).nodes
-
-
-def test_missing_members_are_named_with_plugin_and_distribution() -> None:
-    class NoDetect:
-        name = "lazy"
-        description = "x"
-
-    with pytest.raises(PluginContractError) as err:
-        check_detector(NoDetect())
-    msg = str(err.value)
-    assert "detector 'lazy'" in msg and "distribution" in msg and "missing member 'detect'" in msg
-
-    class NoName:
-        description = "x"
+def _stop_modifier():
+    class Go:
+        name = "go"
+        description = "drives the flagged leaves forward"
 
         def modify(self, tree, findings, context):
-            return None
-
-    with pytest.raises(PluginContractError, match=r"modifier NoName .*missing member 'name'"):
-        check_modifier(NoName())
-
-    class WrongSignature(Good):
-        def detect(self):  # type: ignore[override]
-            return Findings(self.name)
-
-    with pytest.raises(PluginContractError, match=r"must accept \(context\)"):
-        check_detector(WrongSignature())
-
-
-def test_misbehaving_detectors_are_caught() -> None:
-    class Mutating(Good):
-        def detect(self, context):
-            context.tree.set_leaf_action(int(np.flatnonzero(context.tree.is_leaf)[0]), 0)
-            return Findings(self.name)
-
-    class Random(Good):
-        calls = 0
-
-        def detect(self, context):
-            Random.calls += 1
-            return Findings(self.name, [Finding(Random.calls % 2, "?")])
-
-    class OutOfRange(Good):
-        def detect(self, context):
-            return Findings(self.name, [Finding(10_000, "?")])
-
-    class WrongType(Good):
-        def detect(self, context):
-            return [1, 2]
-
-    class Crashing(Good):
-        def detect(self, context):
-            raise ZeroDivisionError("oops")
-
-    class OtherName(Good):
-        def detect(self, context):
-            return Findings("someone-else")
-
-    cases = {
-        Mutating: "edited the tree",
-        Random: "not deterministic",
-        OutOfRange: "node 10000",
-        WrongType: "must return Findings",
-        Crashing: "ZeroDivisionError: oops",
-        OtherName: "expected its own name",
-    }
-    for cls, message in cases.items():
-        with pytest.raises(PluginCheckError, match=message) as err:
-            check_detector(cls())
-        assert "detector 'good'" in str(err.value)
-        assert isinstance(err.value, AssertionError)
-
-
-class SlowDown:
-    name = "slowdown"
-    description = "reduce every flagged leaf"
-
-    def modify(self, tree: DecisionTree, findings: Findings, context: DetectionContext):
-        for n in findings.nodes:
-            tree.set_leaf_action(n, context.actions.reduced(int(tree.action[n])))
-        return {"n": len(findings)}
-
-
-def test_a_correct_third_party_modifier_passes() -> None:
-    change = check_modifier(SlowDown())  # no detector of that name: every leaf is flagged
-    assert change.findings.detector == "synthetic" and change.n_plus > 0
-    change = check_modifier(SlowDown(), detector=Good())
-    assert set(change.diff.changed) <= set(change.findings.nodes)
-    assert check_modifier(SlowDown(), detector="freezing").findings.detector == "freezing"
-
-
-def test_misbehaving_modifiers_are_caught() -> None:
-    class Corrupting(SlowDown):
-        def modify(self, tree, findings, context):
-            tree._threshold[0] = np.nan  # behind the edit API's back
-            tree._changed()
-
-    class Eager(SlowDown):
-        def modify(self, tree, findings, context):
-            tree.set_leaf_action(int(np.flatnonzero(tree.is_leaf)[0]), 0)
-            tree.set_leaf_action(int(np.flatnonzero(tree.is_leaf)[0]), 1)
-
-    class BadAction(SlowDown):
-        def modify(self, tree, findings, context):
-            tree.add_action("warp")
             for n in findings.nodes:
-                tree.set_leaf_action(n, 15)
+                tree.set_leaf_action(n, 2)
 
-    class BadNotes(SlowDown):
-        def modify(self, tree, findings, context):
-            return ["not", "a", "mapping"]
-
-    cases = {
-        Corrupting: "invalid tree",
-        Eager: "although no node was flagged",
-        BadAction: "only 15 actions",
-        BadNotes: "returns a mapping or None",
-    }
-    for cls, message in cases.items():
-        with pytest.raises(PluginCheckError, match=message) as err:
-            check_modifier(cls())
-        assert "modifier 'slowdown'" in str(err.value)
-
-
-def test_build_tree_tags_leaves() -> None:
-    layout = synthetic_layout()
-    tree, tags = build_tree(layout, ("goal_angle", 0.0, (1, "right"), ("goal_distance", 1, 3, 5)))
-    assert tree.n_nodes == 5 and tags == {"right": 1}
-    x = np.zeros(len(layout))
-    x[layout.index("goal_angle")] = -0.5
-    assert tree.predict(x)[0] == 1 and tree.apply(x)[0] == tags["right"]
+    return Go()

@@ -166,9 +166,9 @@ def _cmd_fix(args: argparse.Namespace) -> int:
 
 
 def _cmd_plugins_list(args: argparse.Namespace) -> int:
-    from msviper_gym import plugins
+    from msviper_gym.fixes.discovery import plugin_registry
 
-    infos = plugins.plugin_registry().infos()
+    infos = plugin_registry().infos()
     if args.json:
         print(json.dumps([i.to_dict() for i in infos], indent=2))
         return 0

@@ -9,8 +9,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.fixes.contract import PluginError
 from msviper_gym.layout import FeatureLayout
-from msviper_gym.plugins import PluginError
 from msviper_gym.tree import DecisionTree
 
 __all__ = [

@@ -54,7 +54,7 @@ from msviper_gym.fixes._common import (
     option_bool,
     option_int,
 )
-from msviper_gym.plugins import DetectionContext, Finding, Findings
+from msviper_gym.fixes.contract import DetectionContext, Finding, Findings
 from msviper_gym.tree import DecisionTree
 
 __all__ = [
@@ -150,22 +150,19 @@ def collect_visits(
     window: int = OSCILLATION_WINDOW,
     max_steps: int | None = None,
 ) -> OscillationVisits:
-    """Run ``tree`` for one episode per seed and mark the oscillating steps (Algorithm 4)."""
-    from msviper_gym.rollouts import RolloutEngine, StudentActor, as_env_factory, env_horizon
+    """Run ``tree`` for one episode per seed and mark the oscillating steps (Algorithm 4).
 
-    factory = as_env_factory(make_env)
+    The episodes come from the evaluation runner (:func:`msviper_gym.evaluation.evaluate`,
+    observations recorded; at most ``max_steps`` steps, by default the env's horizon)."""
+    from msviper_gym.evaluation import evaluate
+    from msviper_gym.rollouts import StudentActor
+
     seeds = [int(s) for s in seeds]
-    if max_steps is None:
-        probe = factory(scenario, seeds[0])
-        try:
-            max_steps = env_horizon(probe) or 1000
-        finally:
-            probe.close()
-    with RolloutEngine("inprocess") as engine:
-        episodes = engine.run(
-            StudentActor(tree), factory, scenario, seeds, int(max_steps),
-            env_seed=seeds[0], record_obs=True,
-        )
+    run = evaluate(
+        StudentActor(tree), make_env, scenario, seeds=seeds,
+        max_steps=None if max_steps is None else int(max_steps), record=("obs",),
+    )
+    episodes = run.recordings
     states, actions, osc, ep_idx, steps = [], [], [], [], []
     for k, ep in enumerate(episodes):
         if ep.length == 0:

@@ -58,9 +58,9 @@ from msviper_gym.fixes._common import (
     leaf_descendants,
     option_float,
 )
+from msviper_gym.fixes.contract import DetectionContext, Finding, Findings
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.metrics import DEFAULT_GAMMA, VibrationFeatures, vibration_features
-from msviper_gym.plugins import DetectionContext, Finding, Findings
 from msviper_gym.tree import DecisionTree
 
 __all__ = [

@@ -14,6 +14,7 @@ from msviper_gym import plugins
 from msviper_gym.actions import EXPANDED_ACTIONS
 from msviper_gym.cli import main
 from msviper_gym.cli.fix import report_paths
+from msviper_gym.fixes import discovery
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.testing import SyntheticNavEnv, build_tree, synthetic_layout
 
@@ -54,7 +55,7 @@ for env_id, entry in ((SYNTHETIC_ID, SyntheticNavEnv), (TURN_ID, DelayedTurnEnv)
 def fresh_registry(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(plugins.ENV_BLOCK, raising=False)
     monkeypatch.delenv(plugins.ENV_DISABLE_AUTOLOAD, raising=False)
-    monkeypatch.setattr(plugins, "_DEFAULT", None)
+    monkeypatch.setattr(discovery, "_DEFAULT", None)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -211,7 +212,7 @@ def test_fix_refuses_invalid_results(capsys, freezing_tree, tmp_path, monkeypatc
                                      modifier, message) -> None:
     reg = plugins.discover(warn=False)
     reg.register(modifier)
-    monkeypatch.setattr(plugins, "_DEFAULT", reg)
+    monkeypatch.setattr(discovery, "_DEFAULT", reg)
     path, _ = freezing_tree
     out_path = tmp_path / "bad.json"
     rc, _, err = run(capsys, "fix", "freezing", str(path), "--env", SYNTHETIC_ID, "--modifier",

@@ -9,7 +9,7 @@ import pytest
 
 from msviper_gym import plugins
 from msviper_gym.actions import EXPANDED_ACTIONS
-from msviper_gym.fixes import apply_modifier, run_detector
+from msviper_gym.fixes import apply_modifier, discovery, run_detector
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.plugins import DetectionContext, PluginUnavailableError
 from msviper_gym.testing import build_tree, check_detector, check_modifier
@@ -30,7 +30,7 @@ def test_installed_as_its_own_distribution() -> None:
 def fresh_registry(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(plugins.ENV_BLOCK, raising=False)
     monkeypatch.delenv(plugins.ENV_DISABLE_AUTOLOAD, raising=False)
-    monkeypatch.setattr(plugins, "_DEFAULT", None)
+    monkeypatch.setattr(discovery, "_DEFAULT", None)
 
 
 def test_discovered_from_its_own_distribution() -> None:
