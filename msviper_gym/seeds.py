@@ -147,8 +147,8 @@ def distiller_seeds(distiller: Any) -> tuple[set[int], set[int]]:
     ``history_``: ``(training seeds, selection seeds)``."""
     train: set[int] = set()
     select: set[int] = set()
-    m = int(distiller.n_trajectories)
     for row in distiller.history_:
+        m = int(row.get("n_trajectories", distiller.n_trajectories))
         train.update(range(int(row["rollout_seed"]), int(row["rollout_seed"]) + m))
         select.update(int(tr["seed"]) for tr in row.get("eval_trials", []))
     return train, select

@@ -34,7 +34,7 @@ from msviper_gym.errors import MsviperError
 __all__ = ["CliDistillError", "register"]
 
 # The names of msviper_gym.distill.PRESETS (kept here so building the parser stays light).
-PRESET_NAMES = ("msviper", "ssviper", "viper", "bc")
+PRESET_NAMES = ("msviper", "ssviper", "viper", "viper-reference", "bc", "bc-aggregated")
 
 
 #: Help of ``--trust-pickle`` (shared by every command that reads an expert file).

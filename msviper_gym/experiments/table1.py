@@ -468,14 +468,14 @@ def run_table1(
                 d = _distiller(method, config, scenarios, seed, verbose)
                 d.fit(expert_obj, env_id=config.env_id)
                 distillers[method] = d
-                trees[(seed, method)] = d.decision_tree_
+                trees[(seed, method)] = d.tree_
                 progress.advance(task, iterations[method])
             # 2. test the expert and every tree on held-out seeds of the final stage
             train, select = used_seeds(distillers)
             if set(test) & (train | select):
                 raise Table1Error(f"seed {seed}: test seeds overlap the distillation's seeds")
             policies: dict[str, Any] = {"expert": expert_obj}
-            policies.update({m: d.tree_ for m, d in distillers.items()})
+            policies.update({m: d.policy_ for m, d in distillers.items()})
             for name, policy in policies.items():
                 ev = evaluate(
                     policy,
@@ -500,8 +500,8 @@ def run_table1(
                 if name in distillers:
                     d = distillers[name]
                     entry.update(
-                        nodes=int(d.decision_tree_.node_count),
-                        depth=int(d.decision_tree_.depth),
+                        nodes=int(d.tree_.node_count),
+                        depth=int(d.tree_.depth),
                         best_index=int(d.best_index_),
                         iterations=len(d.history_),
                         total_samples=int(d.history_[-1]["samples"]),
