@@ -65,7 +65,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import get_device
 
-from msviper_gym.errors import MsviperError
+from msviper_gym.errors import MsviperError, SpaceMismatchError
 from msviper_gym.tree import LEAF, DecisionTree
 from msviper_gym.tree.errors import TreeFormatError
 
@@ -111,10 +111,6 @@ _SB3_KWARGS = frozenset(
         "squash_output",
     }
 )
-
-
-class SpaceMismatchError(MsviperError, ValueError):
-    """The env's observation or action space does not fit the tree (or trees in general)."""
 
 
 class ObservationError(MsviperError, ValueError):

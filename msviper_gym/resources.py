@@ -8,11 +8,24 @@ repository, beside ``pyproject.toml``; that location is used when the packaged c
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
-__all__ = ["data_dir", "expert_path", "registry_path", "scenario_path", "shipped_experts"]
+__all__ = [
+    "DEFAULT_EXPERT",
+    "data_dir",
+    "expert_path",
+    "registry_path",
+    "resolve_expert_path",
+    "scenario_path",
+    "shipped_experts",
+]
+
+#: The shipped expert used when a run names none (trained on ``MSViper/Indoor-v0``).
+DEFAULT_EXPERT = "indoor"
 
 
 def data_dir() -> Path:
@@ -61,3 +74,32 @@ def expert_path(name: str) -> Path:
             unknown_name_message("shipped expert", name, shipped_experts(), context=f"(looked for {path})")
         )
     return path
+
+
+def resolve_expert_path(
+    path: str | os.PathLike[str] | None,
+    expert: Any = None,
+    *,
+    error: type[Exception] = FileNotFoundError,
+    default: str = DEFAULT_EXPERT,
+) -> Path:
+    """The expert file a run uses: ``path``, or the shipped expert ``default`` when ``path`` is
+    ``None``.
+
+    The file is checked to exist unless an ``expert`` object is given (then ``path``, or the
+    object's ``name``, only labels it). A missing file raises ``error`` with one line that says
+    what was looked for and how to give another expert (``--expert ZIP``).
+    """
+    if path is not None:
+        if expert is None and not Path(path).is_file():
+            raise error(
+                f"expert file {os.fspath(path)!r} does not exist; expected an SB3 model .zip "
+                "(--expert ZIP)"
+            )
+        return Path(path)
+    if expert is not None:
+        return Path(str(getattr(expert, "name", "expert")))
+    try:
+        return expert_path(default)
+    except FileNotFoundError as exc:
+        raise error(f"{exc}; pass --expert ZIP to use another expert") from None

@@ -29,3 +29,15 @@ def test_readme_examples_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, ca
     assert 1 <= namespace["msviper"].tree_.n_nodes <= 255
     assert (tmp_path / "runs" / "msviper" / "history.jsonl").is_file()
     assert "|---" in capsys.readouterr().out  # export_text printed the tree
+
+
+def test_readme_imports_come_from_the_top_level_package() -> None:
+    import msviper_gym
+
+    imported = []
+    for block in python_blocks():
+        for module, names in re.findall(r"^from (msviper_gym[\w.]*) import (.+)$", block, flags=re.M):
+            assert module == "msviper_gym", f"the README imports from {module}; use msviper_gym"
+            imported += [n.strip() for n in names.split(",")]
+    assert imported
+    assert set(imported) <= set(msviper_gym.__all__)

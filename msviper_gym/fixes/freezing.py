@@ -61,8 +61,8 @@ from msviper_gym.fixes._common import (
     option_int,
     sector_sides,
 )
+from msviper_gym.fixes.contract import DetectionContext, Finding, Findings
 from msviper_gym.layout import FeatureLayout
-from msviper_gym.plugins import DetectionContext, Finding, Findings
 from msviper_gym.tree import DecisionTree
 
 __all__ = [
