@@ -14,7 +14,8 @@ held-out seeds (by default the seeds right after the detection seeds), e_O and e
 modifier whose result is not a valid tree (or uses actions the env lacks) is refused and
 nothing is written. Plugin options are given as ``--option KEY=VALUE`` (VALUE read as JSON
 when it parses, a comma-separated list of such values, else text), e.g. ``--option m_a=2
---option rule=forced --option stop_actions=1,3,5,7,8``.
+--option rule=forced --option stop_actions=1,3,5,7,8``; the options not given take the defaults
+the plugins declare, and the report's ``options`` records every value used.
 """
 
 from __future__ import annotations

@@ -84,9 +84,9 @@ ENV_DISABLE_AUTOLOAD = "MSVIPER_GYM_DISABLE_PLUGIN_AUTOLOAD"
 ENV_BLOCK = "MSVIPER_GYM_BLOCK_PLUGINS"
 #: The distribution whose plugins are the built-ins (loaded even with autoload disabled).
 BUILTIN_DISTRIBUTION = "msviper-gym"
-#: Values of :data:`ENV_DISABLE_AUTOLOAD` that disable autoloading (compared lower-cased).
+#: Values of :data:`ENV_DISABLE_AUTOLOAD` that turn third-party autoloading off (any case).
 AUTOLOAD_OFF_VALUES = ("1", "true", "yes", "on")
-#: Values that leave it on (an unset variable too).
+#: Values that leave autoloading on, as an unset variable does (any case).
 AUTOLOAD_ON_VALUES = ("", "0", "false", "no", "off")
 
 _METHOD = {"detector": "detect", "modifier": "modify"}
@@ -103,9 +103,7 @@ def _one_line(text: str) -> str:
     return re.sub(r"\s*[\r\n]+\s*", " ", text).strip()
 
 
-def _formatwarning_one_line(
-    base: Any,
-) -> Any:
+def _formatwarning_one_line(base: Any) -> Any:
     """``warnings.formatwarning`` that prints a :class:`PluginLoadWarning` as one line and
     every other warning as ``base`` does."""
 
@@ -122,6 +120,10 @@ def _formatwarning_one_line(
     return formatwarning
 
 
+# Installed once, when discovery is first imported; it changes the display of this package's own
+# warning category only, so other warnings (and warning filters, and pytest's capture) are as
+# they were. The file and line of a plugin-load warning would point into this module, which says
+# nothing to the user; the message names the plugin, its distribution and entry point instead.
 if not getattr(warnings.formatwarning, "_msviper_one_line", False):
     warnings.formatwarning = _formatwarning_one_line(warnings.formatwarning)
 
@@ -476,7 +478,8 @@ class PluginRegistry:
             if skipped.kind == kind and skipped.name == name:
                 how = {
                     "blocked": f"is blocked ({ENV_BLOCK} or block=)",
-                    "disabled": f"is disabled ({ENV_DISABLE_AUTOLOAD} is set)",
+                    "disabled": f"is disabled (third-party autoloading is off: "
+                                f"{ENV_DISABLE_AUTOLOAD} or autoload=False)",
                     "failed": f"failed to load: {skipped.reason}",
                 }.get(skipped.status, f"is {skipped.status_text}")
                 raise PluginUnavailableError(
