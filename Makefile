@@ -21,8 +21,10 @@ $(STAMP): pyproject.toml $(PLUGIN_SOURCES)
 demo: $(STAMP)
 	$(BIN)/msviper demo
 
+# ruff, then the import-linter contract of pyproject.toml: the package's layers import one way.
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 
 # The documentation site (mkdocs-material, from the dev extra): `make docs` builds it into site/
 # (open site/index.html, or run `.venv/bin/mkdocs serve`); the test command builds it in strict

@@ -37,16 +37,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, fields, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from msviper_gym.errors import MsviperError, did_you_mean, unknown_name_message
-from msviper_gym.sensors import LidarSpec
-
-if TYPE_CHECKING:  # pragma: no cover
-    from msviper_gym.wrappers.grid import GridSpec
+from msviper_gym.sensors import GridSpec, LidarSpec
 
 __all__ = [
     "Feature",
@@ -234,8 +231,6 @@ class FeatureLayout:
         ``near``; a ``near="clamp"`` grid's ring 0 is recorded as covering ``[0, edges[1])``.
         """
         if grid_spec is None:
-            from msviper_gym.wrappers.grid import GridSpec
-
             grid_spec = GridSpec()
         lidar_spec = LidarSpec() if lidar_spec is None else lidar_spec
         if isinstance(history, bool) or not isinstance(history, (int, np.integer)) or history < 1:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from msviper_gym.sensors import LidarSpec
+from msviper_gym.errors import MsviperError
+from msviper_gym.sensors import GridSpec, GridSpecError, LidarSpec, LidarSpecError
 
 
 def test_default_is_the_papers_lidar() -> None:
@@ -26,5 +27,18 @@ def test_default_is_the_papers_lidar() -> None:
     ],
 )
 def test_bad_geometry_is_refused(kwargs: dict, message: str) -> None:
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(LidarSpecError, match=message) as err:
         LidarSpec(**kwargs)
+    assert isinstance(err.value, ValueError) and isinstance(err.value, MsviperError)
+
+
+def test_the_grid_shape_is_a_sensor_description_re_exported_by_the_wrappers() -> None:
+    from msviper_gym import wrappers
+    from msviper_gym.wrappers import grid
+
+    assert grid.GridSpec is wrappers.GridSpec is GridSpec
+    assert grid.GridSpecError is GridSpecError
+    spec = GridSpec()
+    assert (spec.n_rings, spec.n_sectors, spec.n_cells) == (7, 10, 70)
+    with pytest.raises(GridSpecError, match=r"unknown near mode 'clmap'.*Did you mean 'clamp'"):
+        GridSpec(near="clmap")
