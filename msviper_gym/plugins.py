@@ -8,9 +8,9 @@ has always offered is re-exported from where the plugin system now lives, in
   :class:`DetectionContext`, the :class:`Detector` / :class:`Modifier` protocols,
   :func:`contract_problems`, :func:`plugin_options`, :func:`check_options` and the errors;
 * :mod:`msviper_gym.fixes.discovery` -- the entry-point groups (:data:`GROUPS`), the env
-  variables (:data:`ENV_DISABLE_AUTOLOAD`, :data:`ENV_BLOCK`), :class:`PluginRegistry`,
-  :func:`discover`, :func:`plugin_registry`, :func:`get_detector`, :func:`get_modifier`,
-  :func:`list_plugins`, :class:`PluginLoadWarning`.
+  variables (:data:`ENV_DISABLE_AUTOLOAD` and the values that count, :data:`ENV_BLOCK`),
+  :class:`PluginRegistry`, :func:`discover`, :func:`plugin_registry`, :func:`get_detector`,
+  :func:`get_modifier`, :func:`list_plugins`, :class:`PluginLoadWarning`.
 
 Read those modules for the contract and for how discovery works (which values of
 ``MSVIPER_GYM_DISABLE_PLUGIN_AUTOLOAD`` count, how a name clash is settled). The process-wide
@@ -41,6 +41,8 @@ from msviper_gym.fixes.contract import (
     with_declared_defaults,
 )
 from msviper_gym.fixes.discovery import (
+    AUTOLOAD_OFF_VALUES,
+    AUTOLOAD_ON_VALUES,
     BUILTIN_DISTRIBUTION,
     ENV_BLOCK,
     ENV_DISABLE_AUTOLOAD,
@@ -58,6 +60,8 @@ from msviper_gym.fixes.discovery import (
 )
 
 __all__ = [
+    "AUTOLOAD_OFF_VALUES",
+    "AUTOLOAD_ON_VALUES",
     "BUILTIN_DISTRIBUTION",
     "ENV_BLOCK",
     "ENV_DISABLE_AUTOLOAD",

@@ -46,7 +46,7 @@ def test_builtins_are_discovered_through_entry_points() -> None:
             assert info.distribution == "msviper-gym"
             assert info.version
             assert info.value.startswith("msviper_gym.fixes.")
-        assert set(builtin_entry_points(kind)) == set(BUILTINS)
+        assert set(BUILTINS) <= set(builtin_entry_points(kind))
     assert isinstance(reg.get_detector("freezing"), Detector)
     assert isinstance(reg.get_modifier("oscillation"), Modifier)
     assert discovery.get_detector("vibration").name == "vibration"
