@@ -7,10 +7,13 @@ Two measurements:
   :class:`~msviper_gym.distill.AggregatedDataset` in 100 iteration chunks; peak traced memory
   (``tracemalloc``) and peak RSS (``resource``), target <= 2 GB; plus the time to draw
   ``n_s = 30,000`` training rows and to write/read the chunks as run-directory files;
-* **timing**: a paper-scale MSVIPER run (3 scenarios x N=10 iterations, M=10 trajectories,
-  n_s=30,000, n_cv=20 trials per candidate), split into rollouts, CART fitting and evaluation,
-  on ``MSViper/Indoor-v0``'s first three curriculum stages with the shipped PPO expert
-  (``experts/indoor``; ``--expert ZIP`` for another).
+* **timing**: a paper-scale run of the ``msviper`` preset as Table I runs it: the whole
+  ``MSViper/Indoor-v0`` curriculum (4 stages), the preset's budget of 400 trajectories
+  (N=10 iterations x M=10 per stage, our defaults), DAgger rollouts (the expert in the first
+  iteration, the current tree after), n_s=30,000, 128 leaves, n_cv=20 trials per candidate on
+  the final stage; split into rollouts (expert and tree rollouts, labelled by the expert),
+  CART fitting and evaluation, with the shipped PPO expert (``experts/indoor``; ``--expert ZIP``
+  for another).
 
 Run ``python -m benchmarks distill [--quick] [--expert ZIP] [--backend process --workers 2]``.
 """
@@ -113,7 +116,7 @@ def measure_memory(
 # ---------------------------------------------------------------------------- timing
 def time_msviper(
     *,
-    n_iter: int = 10,
+    budget: int = 400,
     n_trajectories: int = 10,
     sample_size: int = 30_000,
     n_eval_episodes: int = 20,
@@ -121,7 +124,8 @@ def time_msviper(
     backend: str = "inprocess",
     n_workers: int | None = None,
 ) -> dict[str, Any]:
-    """Run MSVIPER at the given scale; return the time split and the result."""
+    """Run the ``msviper`` preset (DAgger) at the given scale; return the time split and the
+    result."""
     import msviper_gym  # noqa: F401  (registers the envs)
     from msviper_gym.distill import make_distiller
     from msviper_gym.experts import load_expert
@@ -129,13 +133,13 @@ def time_msviper(
     from msviper_gym.rollouts import GymEnvFactory
 
     factory = GymEnvFactory(INDOOR_ID)
-    scenarios = list(factory(None, 0).unwrapped.scenarios.curriculum[:3])
+    scenarios = list(factory(None, 0).unwrapped.scenarios.curriculum)
     expert = load_expert(expert_path or shipped_expert("indoor"))
     env_name = INDOOR_ID
     distiller = make_distiller(
         "msviper",
         scenarios=scenarios,
-        n_iter=n_iter,
+        budget=budget,
         n_trajectories=n_trajectories,
         sample_size=sample_size,
         n_eval_episodes=n_eval_episodes,
@@ -158,6 +162,8 @@ def time_msviper(
         "eval_s": sum(r["eval_time"] for r in h),
         "samples": h[-1]["samples"],
         "rollout_steps": h[-1]["samples"],
+        "student_iterations": sum(r["rollout_policy"] != "expert" for r in h),
+        "best_fidelity": best["fidelity"],
         "eval_steps": sum(sum(t["length"] for t in r["eval_trials"]) for r in h),
         "best_index": distiller.best_index_,
         "best_nodes": best["nodes"],
@@ -169,7 +175,7 @@ def time_msviper(
 def main(argv: Sequence[str] | None = None) -> None:
     """Run both measurements and print them."""
     parser = argparse.ArgumentParser(prog="bench_distill", description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="100k samples; N=2, n_cv=4")
+    parser.add_argument("--quick", action="store_true", help="100k samples; budget 80, n_cv=4")
     parser.add_argument("--expert", help="SB3 .zip expert (default: the shipped Indoor expert)")
     parser.add_argument("--backend", default="inprocess", choices=("inprocess", "process", "ray"))
     parser.add_argument("--workers", type=int)
@@ -200,11 +206,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     if not args.skip_timing:
         scale = (
-            dict(n_iter=2, n_eval_episodes=4) if args.quick else dict(n_iter=10, n_eval_episodes=20)
+            dict(budget=80, n_eval_episodes=4)
+            if args.quick
+            else dict(budget=400, n_eval_episodes=20)
         )
         print(
-            f"timing: MSVIPER 3 scenarios x N={scale['n_iter']}, M=10, n_s=30,000, "
-            f"n_cv={scale['n_eval_episodes']}, backend {args.backend}"
+            f"timing: msviper preset (DAgger), budget {scale['budget']} trajectories (M=10), "
+            f"n_s=30,000, 128 leaves, n_cv={scale['n_eval_episodes']}, backend {args.backend}; "
+            "target <= 10 min"
         )
         t = time_msviper(
             **scale, expert_path=args.expert, backend=args.backend, n_workers=args.workers
@@ -223,10 +232,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(
             f"    {'other':<11} {other:7.2f} s  {100 * other / total:5.1f}%  (setup, selection, labels)"
         )
+        fid = t["best_fidelity"]
         print(
-            f"  {t['rollout_steps']:,} rollout steps, {t['eval_steps']:,} evaluation steps; best "
-            f"iteration {t['best_index']}: {t['best_nodes']} nodes, depth {t['best_depth']}, "
-            f"reward/ts {t['best_reward_per_timestep']:.3f}"
+            f"  {t['rollout_steps']:,} rollout steps ({t['student_iterations']} of "
+            f"{t['iterations']} iterations rolled out by the tree), {t['eval_steps']:,} "
+            f"evaluation steps; best iteration {t['best_index']}: {t['best_nodes']} nodes, depth "
+            f"{t['best_depth']}, hold-out fidelity {'n/a' if fid is None else f'{fid:.3f}'}, "
+            f"reward/ts {t['best_reward_per_timestep']:.3f}; total {total / 60:.1f} min: "
+            f"{'met' if total <= 600 else 'MISSED'}"
         )
 
 

@@ -109,7 +109,8 @@ def stage_weights(rule: Any, n_stages: int) -> NDArray[np.float64] | None:
     if isinstance(rule, str):
         if rule == "data":
             return None
-        raw = np.arange(1, n_stages + 1, dtype=np.float64) if rule == "linear" else np.ones(n_stages)
+        linear = rule == "linear"
+        raw = np.arange(1.0, n_stages + 1) if linear else np.ones(n_stages)
     else:
         raw = np.asarray([float(v) for v in rule], dtype=np.float64)
     return raw / raw.sum()

@@ -419,7 +419,8 @@ def test_presets() -> None:
         None,
     )
     ref = make_distiller("viper-reference")
-    assert (ref.n_iter, ref.budget, ref.max_leaf_nodes, ref.selection) == (80, None, None, "halving")
+    ref_settings = (ref.n_iter, ref.budget, ref.max_leaf_nodes, ref.selection)
+    assert ref_settings == (80, None, None, "halving")
     bca = make_distiller("bc-aggregated")
     assert (bca.rollout_policy, bca.weighting, bca.stage_weights) == ("expert", "none", "data")
     # overriding the run's size drops the budget
