@@ -333,17 +333,17 @@ def synthetic_context(
 
 
 # --------------------------------------------------------------------------- the checks
-def _run_detector(obj: Any, context: DetectionContext) -> Findings:
+def _run_detector(
+    obj: Any, context: DetectionContext, where: str = "the synthetic tree"
+) -> Findings:
     label = _label(obj, "detector")
     before = context.tree.to_dict()
     try:
         findings = run_detector(obj, context)
     except PluginError as exc:
-        raise PluginCheckError(f"{label} failed on the synthetic tree: {exc}") from exc
+        raise PluginCheckError(f"{label} failed on {where}: {exc}") from exc
     except Exception as exc:
-        raise PluginCheckError(
-            f"{label} raised {type(exc).__name__} on the synthetic tree: {exc}"
-        ) from exc
+        raise PluginCheckError(f"{label} raised {type(exc).__name__} on {where}: {exc}") from exc
     if context.tree.to_dict() != before:
         raise PluginCheckError(f"{label} changed the tree; detect() must leave it as it is")
     return findings
@@ -364,9 +364,10 @@ def check_detector(obj: Any, *, context: DetectionContext | None = None) -> Find
     _check_contract(obj, "detector")
     _check_name(obj, "detector")
     label = _label(obj, "detector")
+    where = "the synthetic tree" if context is None else "the given context's tree"
     if context is None:
         context = synthetic_context(extra_groups=tuple(getattr(obj, "requires", ()) or ()))
-    findings = _run_detector(obj, context)
+    findings = _run_detector(obj, context, where)
     if findings.detector != obj.name:
         raise PluginCheckError(
             f"{label} returned Findings(detector={findings.detector!r}); expected its own name"
@@ -378,7 +379,7 @@ def check_detector(obj: Any, *, context: DetectionContext | None = None) -> Find
         json.dumps(findings.to_dict())
     except (TypeError, ValueError) as exc:
         raise PluginCheckError(f"{label} returned findings that are not JSON-ready: {exc}") from exc
-    again = _run_detector(obj, context)
+    again = _run_detector(obj, context, where)
     if again.nodes != findings.nodes:
         raise PluginCheckError(
             f"{label} is not deterministic: flagged {list(findings.nodes)} then "
@@ -421,17 +422,16 @@ def check_modifier(
             detector = None
     if detector is not None:
         _check_contract(detector, "detector")
-    given_context = context is not None
+    where = "the synthetic tree" if context is None else "the given context's tree"
     if context is None:
         groups = tuple(getattr(detector, "requires", ()) or ()) if detector is not None else ()
         context = synthetic_context(extra_groups=groups)
     if detector is not None:
-        findings = _run_detector(detector, context)
+        findings = _run_detector(detector, context, where)
     else:
         leaves = np.flatnonzero(context.tree.is_leaf).tolist()
         findings = Findings("synthetic", [Finding(int(i), "every leaf") for i in leaves])
     if not findings.items:
-        where = "the given context's tree" if given_context else "the synthetic tree"
         source = "no finding" if detector is None else _label(detector, "detector")
         raise PluginCheckError(
             f"{label} was not exercised: {source} flagged no node of "
@@ -446,10 +446,10 @@ def check_modifier(
         try:
             return apply_modifier(obj, f, context, n_env_actions=context.actions.n)
         except PluginError as exc:
-            raise PluginCheckError(f"{label} failed on the synthetic tree: {exc}") from exc
+            raise PluginCheckError(f"{label} failed on {where}: {exc}") from exc
         except Exception as exc:
             raise PluginCheckError(
-                f"{label} raised {type(exc).__name__} on the synthetic tree: {exc}"
+                f"{label} raised {type(exc).__name__} on {where}: {exc}"
             ) from exc
 
     change = run(findings)
