@@ -120,6 +120,8 @@ def test_every_exception_class_is_defined_once_and_under_msviper_error() -> None
             where = defined.setdefault(name, modname)
             if where != modname:
                 problems.append(f"{name} is defined in both {where} and {modname}")
-            if not issubclass(obj, Warning | MsviperError):
+            # A warning is not an error; an AssertionError subclass reports a bug in msviper-gym,
+            # never bad input, so it stays outside the hierarchy (the CLI shows its traceback).
+            if not issubclass(obj, Warning | MsviperError | AssertionError):
                 problems.append(f"{modname}.{name} is not an MsviperError")
     assert not problems, "\n".join(problems)

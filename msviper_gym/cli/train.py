@@ -6,6 +6,8 @@ import argparse
 import json
 from typing import Any
 
+from msviper_gym.actions import ACTION_SETS
+
 
 def _budgets(text: str) -> int | list[int] | dict[str, int]:
     """Parse ``200000``, ``100000,200000,...`` or ``empty=100000,static=200000``."""
@@ -56,7 +58,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--n-envs", type=int, default=8, help="parallel envs (default 8)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=100, help="end-of-stage evaluation episodes")
-    parser.add_argument("--action-set", choices=["standard", "expanded"], default=None)
+    parser.add_argument(
+        "--action-set", choices=list(ACTION_SETS), default=None,
+        help="the env's action table (default: the env's, expanded)",
+    )
     parser.add_argument(
         "--ent-coef",
         type=_non_negative_float,
