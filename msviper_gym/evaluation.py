@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.metrics import (
     DEFAULT_GAMMA,
     OSCILLATION_WINDOW,
@@ -201,10 +201,7 @@ def _check_record(record: Iterable[str], snapshot: Any) -> frozenset[str]:
     asked = frozenset(record)
     for name in sorted(asked):
         if name not in RECORDINGS:
-            raise EvaluationError(
-                f"unknown recording {name!r}; expected one of {list(RECORDINGS)}."
-                + did_you_mean(str(name), RECORDINGS)
-            )
+            raise EvaluationError(unknown_name_message("recording", name, RECORDINGS))
     if "positions" in asked and snapshot is not None:
         raise EvaluationError(
             "record='positions' takes the env's world snapshot; give it or snapshot=, not both"

@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.errors import unknown_name_message
 from msviper_gym.fixes._common import (
     OptionError,
     admits,
@@ -100,7 +101,7 @@ class CellSupport:
             return np.any(code != code[:, :1], axis=1)
         if rule == "forced":
             return ~(np.all(self.zero, axis=1) | np.all(self.one, axis=1))
-        raise OptionError(f"unknown rule {rule!r}; expected one of {list(RULES)}")
+        raise OptionError(unknown_name_message("rule", rule, list(RULES)))
 
     def forced_occupied(self) -> NDArray[np.bool_]:
         """``(n_nodes, n_lags, n_rings, n_sectors)``: cells the box forces to 1."""
@@ -180,7 +181,7 @@ class FreezingDetector:
         m_a = option_int(context.option("m_a", 0), "m_a", low=0)
         rule = context.option("rule", "paper")
         if rule not in RULES:
-            raise OptionError(f"option 'rule' must be one of {list(RULES)}, got {rule!r}")
+            raise OptionError(unknown_name_message("rule", rule, list(RULES), context="(option 'rule')"))
         stops = _stop_set(context.option("stop_actions"), context.actions)
         tree = context.tree
         leaves = live_leaves(tree)

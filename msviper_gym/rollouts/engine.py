@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from msviper_gym.errors import MsviperError, did_you_mean
+from msviper_gym.errors import MsviperError, unknown_name_message
 from msviper_gym.experts import Expert, as_expert
 from msviper_gym.rollouts.actors import Actor, BetaMixture, ExpertActor, as_actor
 from msviper_gym.rollouts.envs import as_env_factory
@@ -62,10 +62,7 @@ class RolloutError(MsviperError, ValueError):
 def check_backend(name: str) -> str:
     """Return ``name`` if it is one of :data:`BACKENDS`, else raise :class:`BackendError`."""
     if name not in BACKENDS:
-        raise BackendError(
-            f"unknown backend {name!r}; expected one of {list(BACKENDS)}."
-            + did_you_mean(str(name), BACKENDS)
-        )
+        raise BackendError(unknown_name_message("backend", name, BACKENDS))
     return name
 
 
