@@ -169,3 +169,12 @@ def test_a_registry_key_typo_names_the_nearest_key(tmp_path: Path) -> None:
     body = "[[env]]\nid = 'A/B-v0'\nentry_point = 'a:b'\nscenario_fil = 'x.toml'\n"
     with pytest.raises(RegistryError, match=r"unknown key 'scenario_fil'.*Did you mean 'scenario_file'"):
         load_registry(_write(tmp_path, body))
+
+
+def test_the_registry_time_limit_is_the_scenario_files_longest() -> None:
+    """``max_episode_steps`` in registry.toml is a backstop equal to the longest scenario limit;
+    the scenario file stays the source, this keeps the two from drifting apart."""
+    from msviper_gym.registration import env_record, scenario_set
+
+    record = env_record("MSViper/Indoor-v0")
+    assert record.max_episode_steps == scenario_set(record.id).max_episode_steps()
