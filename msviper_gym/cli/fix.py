@@ -70,6 +70,14 @@ def _value(text: str) -> Any:
     return text
 
 
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    """The plugin options: every ``--option``, and ``--spec`` as the option ``spec``."""
+    options = dict(args.option)
+    if getattr(args, "spec", None) is not None:
+        options["spec"] = args.spec
+    return options
+
+
 def _env(env_id: str | None) -> Any:
     if env_id is None:
         return None
@@ -110,7 +118,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     tree = _load(args.tree)
     findings = detect_tree(
         tree, args.name, make_env=_env(args.env), scenario=args.scenario,
-        n_episodes=args.episodes, seed=args.seed, options=dict(args.option),
+        n_episodes=args.episodes, seed=args.seed, options=_options(args),
     )
     if args.json:
         print(json.dumps(findings.to_dict(), indent=2))
@@ -132,18 +140,27 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 def _cmd_fix(args: argparse.Namespace) -> int:
     from msviper_gym.fixes import fix_tree
 
+    if args.env is None and args.spec is None:  # only a fix against a spec needs no env
+        args.fix_parser.error("the following arguments are required: --env")
+    json_path, md_path = report_paths(args.out)
+    out_dir = Path(args.out).resolve().parent
+    if not out_dir.is_dir():  # checked before the detection and the evaluations run
+        raise FixFileError(f"cannot write {args.out}: folder {out_dir} does not exist")
+    if Path(args.out).is_dir():
+        raise FixFileError(f"cannot write {args.out}: it is a folder")
+    for target in (Path(args.out), json_path, md_path):
+        if not os.access(out_dir, os.W_OK | os.X_OK) or (
+            target.exists() and not os.access(target, os.W_OK)
+        ):
+            raise FixFileError(f"cannot write {target}: Permission denied")
     tree = _load(args.tree)
     report = fix_tree(
         tree, args.name, args.modifier, make_env=_env(args.env), scenario=args.scenario,
         n_episodes=args.episodes, seed=args.seed, eval_episodes=args.eval_episodes,
-        eval_seed=args.eval_seed, options=dict(args.option),
+        eval_seed=args.eval_seed, options=_options(args),
     )
     data = report.to_dict()
     data["sources"] = {"tree": str(args.tree), "out": str(args.out)}
-    json_path, md_path = report_paths(args.out)
-    out_dir = Path(args.out).resolve().parent
-    if not out_dir.is_dir():
-        raise FixFileError(f"cannot write {args.out}: folder {out_dir} does not exist")
     report.tree.save(args.out)
     _write_text(json_path, json.dumps(data, indent=2) + "\n")
     _write_text(md_path, report.to_markdown())
@@ -205,6 +222,10 @@ def _common(p: argparse.ArgumentParser, *, env_required: bool) -> None:
         "--option", metavar="KEY=VALUE", type=_option, action="append", default=[],
         help="plugin option (repeatable); VALUE is JSON, a comma-separated list, or text",
     )
+    p.add_argument(
+        "--spec", metavar="FILE", default=None,
+        help="property file for verified-repair (msviper verify); the same as --option spec=FILE",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -224,7 +245,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "evaluate before and after on held-out seeds, write the tree and a report."
         ),
     )
-    _common(fix, env_required=True)
+    _common(fix, env_required=False)  # required unless --spec: checked in _cmd_fix
     fix.add_argument("--out", metavar="NEW", required=True, help="where to write the new tree")
     fix.add_argument("--modifier", metavar="NAME", default=None, help="modifier (default: NAME)")
     fix.add_argument(
@@ -235,7 +256,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--eval-seed", metavar="S", type=int, default=None,
         help="first evaluation seed (default: right after the detection seeds)",
     )
-    fix.set_defaults(func=_cmd_fix)
+    fix.set_defaults(func=_cmd_fix, fix_parser=fix)
 
     plugins = subparsers.add_parser(
         "plugins", help="list detector and modifier plugins",

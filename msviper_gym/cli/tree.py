@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import sys
 import tempfile
 from collections import Counter
 from pathlib import Path
@@ -24,11 +25,14 @@ from typing import Any
 from msviper_gym.errors import MsviperError
 from msviper_gym.tree.core import LEAF, DecisionTree
 from msviper_gym.tree.export import (
+    _check_decimals,
     _walk,
     export_c,
     export_graphviz,
     export_python,
     export_text,
+    iter_text,
+    printable,
 )
 
 __all__ = ["TreeFileError", "TreeUsageError", "register"]
@@ -116,14 +120,16 @@ def _facts(tree: DecisionTree) -> dict[str, Any]:
 
 def _action_label(tree: DecisionTree, a: int) -> str:
     names = tree.action_names
-    return f"{a} ({names[a]})" if 0 <= a < len(names) and names[a] != str(a) else str(a)
+    if 0 <= a < len(names) and names[a] != str(a):
+        return f"{a} ({printable(names[a], 60)})"
+    return str(a)
 
 
 def _summary(path: str, tree: DecisionTree) -> str:
     f = _facts(tree)
     detached = f["nodes"] - f["reachable"]
     lines = [
-        f"file:     {path}",
+        f"file:     {printable(path)}",
         f"nodes:    {f['nodes']}"
         + (f" ({f['reachable']} reachable, {detached} detached)" if detached else ""),
         f"leaves:   {f['leaves']}",
@@ -132,7 +138,9 @@ def _summary(path: str, tree: DecisionTree) -> str:
         f"actions:  {len(tree.action_names)}",
     ]
     if f["used"]:
-        top = ", ".join(f"{tree.feature_names[k]} ({n})" for k, n in f["used"].most_common(5))
+        top = ", ".join(
+            f"{printable(tree.feature_names[k], 60)} ({n})" for k, n in f["used"].most_common(5)
+        )
         lines.append(f"most split features: {top}")
     lines.append(
         "leaves by action: "
@@ -140,7 +148,9 @@ def _summary(path: str, tree: DecisionTree) -> str:
     )
     lines.append(f"layout:   {'yes' if tree.layout else 'no'}")
     if tree.metadata:
-        lines.append("metadata: " + ", ".join(sorted(str(k) for k in tree.metadata)))
+        keys = sorted(str(k) for k in tree.metadata)
+        shown = ", ".join(printable(k, 60) for k in keys[:20])
+        lines.append("metadata: " + shown + (f", ... ({len(keys)} keys)" if len(keys) > 20 else ""))
     return "\n".join(lines) + "\n"
 
 
@@ -154,26 +164,48 @@ def _node_ids(text: str) -> list[int]:
         ) from None
 
 
+def _check_output(path: str | None) -> None:
+    """Fail in one line, before any work, when ``-o`` cannot be written."""
+    if path is None or path == "-":
+        return
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise TreeFileError(f"cannot write {path}: it is a folder")
+    if not folder.is_dir():
+        raise TreeFileError(f"cannot write {path}: folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK) or (
+        target.exists() and not os.access(target, os.W_OK)
+    ):
+        raise TreeFileError(f"cannot write {path}: Permission denied")
+
+
 def _non_negative(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
         value = -1
     if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected a non-negative integer, got {printable(text, 40)}"
+        )
     return value
 
 
 # ---------------------------------------------------------------------------- commands
 def _cmd_show(args: argparse.Namespace) -> int:
+    _check_decimals(args.decimals)  # before the file is read
     tree = _load(args.file)
     if args.format == "summary":
         print(_summary(args.file, tree), end="")
-    else:
-        text = export_text(
+    else:  # streamed: a deep tree's text can be far larger than the tree
+        lines = iter_text(
             tree, max_depth=args.max_depth, decimals=args.decimals, show_samples=args.samples
         )
-        print(text, end="")
+        write = sys.stdout.write
+        for line in lines:
+            write(line)
+            write("\n")
     return 0
 
 
@@ -186,6 +218,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise TreeUsageError(
             f"--max-depth applies to --to text and dot; a {args.to} export is always complete"
         )
+    _check_decimals(args.decimals)
+    _check_output(args.output)
     tree = _load(args.file)
     if args.to == "text":
         text = export_text(tree, max_depth=args.max_depth, decimals=args.decimals)

@@ -6,6 +6,7 @@ raises the error class it is given, naming the node at fault.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -13,6 +14,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from msviper_gym.errors import short_repr
 from msviper_gym.tree import _kernels
 from msviper_gym.tree.errors import TreeError
 
@@ -20,11 +22,14 @@ __all__ = [
     "MAX_ACTIONS",
     "MAX_FEATURES",
     "MAX_JSON_DEPTH",
+    "MAX_METADATA_CHARS",
+    "MAX_NAME_CHARS",
     "MAX_NODES",
     "Structure",
     "check_action_names",
     "check_feature_names",
     "check_layout",
+    "check_metadata",
     "check_structure",
     "jsonable",
 ]
@@ -37,6 +42,10 @@ MAX_FEATURES = 10_000_000
 MAX_ACTIONS = 1_000_000
 #: Deepest nesting of lists/dicts accepted inside ``metadata`` and ``layout``.
 MAX_JSON_DEPTH = 64
+#: Longest feature or action name, in characters.
+MAX_NAME_CHARS = 1000
+#: Largest ``metadata``, in characters of its JSON (a tree's notes, not a data store).
+MAX_METADATA_CHARS = 1 << 20
 
 
 class Structure(NamedTuple):
@@ -202,10 +211,21 @@ def check_feature_names(names: Any, n_features: int, error: type[TreeError]) -> 
             f"got {len(names)} feature names for n_features={n_features}; expected one name per "
             "feature"
         )
+    _check_names(names, "feature_names", error)
+    return tuple(str(name) for name in names)
+
+
+def _check_names(names: tuple[Any, ...], what: str, error: type[TreeError]) -> None:
     for i, name in enumerate(names):
         if not isinstance(name, str):
-            raise error(f"feature_names[{i}] is {type(name).__name__} {name!r}; expected a string")
-    return tuple(str(name) for name in names)
+            raise error(
+                f"{what}[{i}] is {type(name).__name__} {short_repr(name, 60)}; expected a string"
+            )
+        if len(name) > MAX_NAME_CHARS:
+            raise error(
+                f"{what}[{i}] is {len(name)} characters long; names are at most "
+                f"{MAX_NAME_CHARS}"
+            )
 
 
 def check_action_names(names: Any, error: type[TreeError]) -> tuple[str, ...]:
@@ -215,9 +235,7 @@ def check_action_names(names: Any, error: type[TreeError]) -> tuple[str, ...]:
     names = tuple(names)
     if not 1 <= len(names) <= MAX_ACTIONS:
         raise error(f"got {len(names)} action names; expected 1 to {MAX_ACTIONS}")
-    for i, name in enumerate(names):
-        if not isinstance(name, str):
-            raise error(f"action_names[{i}] is {type(name).__name__} {name!r}; expected a string")
+    _check_names(names, "action_names", error)
     return tuple(str(name) for name in names)
 
 
@@ -241,7 +259,31 @@ def check_layout(
             raise error(f"layout[{i}] is {type(rec).__name__}; expected a dict")
     out = jsonable(list(layout), "layout", error)
     assert isinstance(out, list)
+    from msviper_gym.layout import FeatureLayout, FeatureLayoutError
+
+    try:  # each record as FeatureLayout reads it: names unique, groups, fields typed
+        FeatureLayout.from_list(out)
+    except FeatureLayoutError as exc:
+        raise error(f"layout: {short_repr(str(exc), 300)[1:-1]}") from None
     return out
+
+
+def check_metadata(metadata: Any, where: str, error: type[TreeError]) -> dict[str, Any]:
+    """Return a JSON-safe copy of ``metadata`` (a dict of at most :data:`MAX_METADATA_CHARS`
+    characters of JSON), or raise ``error``."""
+    if not isinstance(metadata, dict):
+        raise error(f"{where} must be an object, got {type(metadata).__name__}")
+    out = jsonable(metadata, where, error)
+    size = len(json.dumps(out, separators=(",", ":")))
+    if size > MAX_METADATA_CHARS:
+        raise error(
+            f"{where} is {size} characters of JSON; at most {MAX_METADATA_CHARS} are accepted "
+            "(keep data sets and logs in files of their own)"
+        )
+    return out
+
+
+_PLAIN = (int, str, bool, type(None))
 
 
 def jsonable(value: Any, where: str, error: type[TreeError]) -> Any:
@@ -275,6 +317,11 @@ def jsonable(value: Any, where: str, error: type[TreeError]) -> Any:
             return []
         return None
 
+    if type(value) is dict and all(
+        type(k) is str and (type(v) in _PLAIN or (type(v) is float and math.isfinite(v)))
+        for k, v in value.items()
+    ):  # the common flat case (edit records, small metadata), without the walk
+        return dict(value)
     root = container(value)
     if root is None:
         return leaf(value, where)
@@ -288,10 +335,11 @@ def jsonable(value: Any, where: str, error: type[TreeError]) -> Any:
             for k, v in items:
                 if not isinstance(k, str):
                     raise error(
-                        f"{path} has a key {k!r} of type {type(k).__name__}; keys must be str"
+                        f"{path} has a key {short_repr(k, 60)} of type {type(k).__name__}; keys "
+                        "must be str"
                     )
                 sub = container(v)
-                p = f"{path}[{k!r}]"
+                p = f"{path}[{short_repr(k, 60)}]"
                 if sub is None:
                     dst[k] = leaf(v, p)
                 else:

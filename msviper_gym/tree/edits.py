@@ -58,6 +58,9 @@ EDIT_KINDS = (
 )
 
 
+_BIG = 2**62  # node-state integers are in (-_BIG, _BIG)
+
+
 class NodeState(NamedTuple):
     """Everything stored about one node row."""
 
@@ -86,6 +89,16 @@ class NodeState(NamedTuple):
         """Parse :meth:`to_json`'s list (or ``None`` for "no such node"); raise :class:`TreeFormatError`."""
         if value is None:
             return None
+        if type(value) is list and len(value) == 7:  # the fast path for well-formed states
+            f, t, lc, rc, a, s, d = value
+            if (
+                type(f) is int and type(lc) is int and type(rc) is int and type(a) is int
+                and type(s) is int and type(d) is bool
+                and ((type(t) is float and math.isfinite(t)) or type(t) is int)
+                and -_BIG < f < _BIG and -_BIG < lc < _BIG and -_BIG < rc < _BIG
+                and -_BIG < a < _BIG and -_BIG < s < _BIG
+            ):
+                return cls(f, float(t), lc, rc, a, s, d)
         if not isinstance(value, list) or len(value) != 7:
             raise TreeFormatError(
                 f"{where} must be null or a list of 7 values [feature, threshold, left, right, "
@@ -99,7 +112,7 @@ class NodeState(NamedTuple):
             ("action", a),
             ("n_node_samples", s),
         ):
-            if type(v) is not int or not -(2**62) < v < 2**62:
+            if type(v) is not int or not -_BIG < v < _BIG:
                 raise TreeFormatError(f"{where}: {name} must be an integer, got {_short(v)}")
         if type(t) not in (int, float) or not math.isfinite(t):
             raise TreeFormatError(f"{where}: threshold must be a finite number, got {_short(t)}")
@@ -211,7 +224,94 @@ class EditRecord:
                     NodeState.from_json(ch[2], f"{w}[2]"),
                 )
             )
+        _check_kind(kind, tuple(nodes), before, after, changes, where)
         return cls(kind, tuple(nodes), before, after, tuple(changes))
+
+
+# What each kind of edit may change in a node's state (the other fields stay as they were).
+_MAY_CHANGE = {
+    "set_leaf_action": {"action"},
+    "set_threshold": {"threshold"},
+    "set_feature": {"feature", "threshold"},
+    "split_leaf": {"feature", "threshold", "left", "right"},
+    "prune": {"feature", "threshold", "left", "right", "action"},
+    "merge_leaves": {"feature", "threshold", "left", "right", "action"},
+}
+
+
+def _check_kind(
+    kind: str,
+    nodes: tuple[int, ...],
+    before: dict[str, Any],
+    after: dict[str, Any],
+    changes: Sequence[NodeChange],
+    where: str,
+) -> None:
+    """Refuse a record whose changes are not what an edit of its ``kind`` makes.
+
+    ``set_leaf_action`` changes one leaf's action; ``set_threshold``/``set_feature`` one inner
+    node's split; ``split_leaf`` turns a leaf into a split over two new leaves; ``prune`` and
+    ``merge_leaves`` turn an inner node into a leaf and detach the nodes below it;
+    ``add_action`` and ``compact`` touch no node state.
+    """
+
+    def fail(why: str) -> TreeFormatError:
+        return TreeFormatError(f"{where}: a {kind} record {why}")
+
+    if kind in ("add_action", "compact"):
+        if changes or nodes:
+            raise fail("changes no node, but this one lists node changes")
+        return
+    if not changes:
+        raise fail("must change at least one node; this one lists no changes")
+    if tuple(c.node for c in changes) != nodes:
+        raise fail(
+            f"lists nodes {_short(list(nodes))} but changes nodes "
+            f"{_short([c.node for c in changes])}"
+        )
+    head, rest = changes[0], changes[1:]
+    if head.before is None or head.after is None:
+        raise fail(f"must edit an existing node first (node {head.node})")
+    b, a = head.before, head.after
+    diff = {f for f in NodeState._fields if getattr(b, f) != getattr(a, f)}
+    if not diff <= _MAY_CHANGE[kind]:
+        raise fail(f"may change only {sorted(_MAY_CHANGE[kind])}, but node {head.node} "
+                   f"changes {sorted(diff)}")
+    if b.detached or a.detached:
+        raise fail(f"cannot edit detached node {head.node}")
+    was_leaf, is_leaf = b.left == -1, a.left == -1
+    one = kind in ("set_leaf_action", "set_threshold", "set_feature")
+    if one and rest:
+        raise fail(f"changes one node, but this one changes {len(changes)}")
+    if kind == "set_leaf_action" and not was_leaf:
+        raise fail(f"changes a leaf, but node {head.node} is an inner node")
+    if kind in ("set_threshold", "set_feature") and was_leaf:
+        raise fail(f"changes an inner node, but node {head.node} is a leaf")
+    if kind == "split_leaf":
+        if not was_leaf or is_leaf:
+            raise fail(f"turns a leaf into a split, but node {head.node} is not so changed")
+        if [c.node for c in rest] != [a.left, a.right] or any(
+            c.before is not None or c.after is None or c.after.left != -1 or c.after.detached
+            for c in rest
+        ):
+            raise fail(f"adds the two new leaves {a.left} and {a.right} and nothing else")
+    if kind in ("prune", "merge_leaves"):
+        if was_leaf or not is_leaf:
+            raise fail(f"turns an inner node into a leaf, but node {head.node} is not so changed")
+        if kind == "merge_leaves" and len(rest) != 2:
+            raise fail(f"detaches the node's two leaves, but this one changes {len(rest)} nodes")
+        for c in rest:
+            if (
+                c.before is None
+                or c.after is None
+                or c.before.detached
+                or not c.after.detached
+                or c.after.left != -1
+            ):
+                raise fail(f"only detaches the nodes below node {head.node}; node {c.node} is not")
+    for key in ("action", "threshold", "feature"):  # the readable summary matches the states
+        if kind.startswith("set_") and key in after and after[key] != getattr(a, key):
+            raise fail(f"says {key} {_short(after[key])} but node {head.node} has {getattr(a, key)}")
 
 
 @dataclass(frozen=True)
@@ -775,9 +875,94 @@ class TreeEditsMixin:
         """
         since = self._check_mark(since)
         ref = self.copy()
-        while len(ref._log) > since:
-            ref.undo()
+        ref._undo_to(since)
         return ref
+
+    def _undo_to(self, since: int) -> None:
+        """Undo every record after mark ``since``, in time linear in the records' size.
+
+        What :meth:`undo` does record by record (with the same checks and messages), but rows are
+        written in place and rows a record added are dropped by one slice at the end, instead of
+        copying every node array once per record.
+        """
+        log = self._log
+        if len(log) <= since:
+            return
+        names = ("_feature", "_threshold", "_left", "_right", "_action", "_n_node_samples",
+                 "_detached")
+        feature, threshold, left, right, action, samples, detached = (
+            getattr(self, name) for name in names
+        )
+        n = int(feature.shape[0])
+        n_actions = len(self._action_names)
+        # How many rows use each action id: what undoing an add_action must find at zero.
+        uses = np.bincount(np.clip(action, 0, None), minlength=n_actions)
+
+        def state(i: int) -> NodeState:
+            return NodeState(int(feature[i]), float(threshold[i]), int(left[i]), int(right[i]),
+                             int(action[i]), int(samples[i]), bool(detached[i]))
+
+        for k in range(len(log) - 1, since - 1, -1):
+            rec = log[k]
+            if rec.kind == "compact":
+                raise TreeEditError(f"edit-log record {k} is a compact(), which cannot be undone")
+            if rec.kind == "add_action":
+                if rec.after.get("n_actions") != n_actions or rec.before.get("n_actions") != (
+                    n_actions - 1
+                ):
+                    raise TreeEditError(
+                        f"edit-log record {k} (add_action) expects {rec.after.get('n_actions')} "
+                        f"actions, the tree has {n_actions}"
+                    )
+                if n_actions - 1 < uses.shape[0] and uses[n_actions - 1]:
+                    node = int(np.flatnonzero(action[:n] == n_actions - 1)[0])
+                    raise TreeEditError(
+                        f"cannot undo add_action: node {node} uses action {n_actions - 1} "
+                        f"({rec.after.get('name')!r})"
+                    )
+                n_actions -= 1
+                continue
+            for c in rec.changes:
+                now = state(c.node) if c.node < n else None
+                if now != c.after:
+                    raise TreeEditError(
+                        f"edit-log record {k} ({rec.kind}) does not match the tree: it left node "
+                        f"{c.node} as {c.after}, but the node is {now}"
+                    )
+            drop = sorted(c.node for c in rec.changes if c.before is None)
+            if drop and drop != list(range(n - len(drop), n)):
+                raise TreeEditError(f"only the last nodes can be removed, not {drop} of {n}")
+            for c in rec.changes:
+                b = c.before
+                if b is None:
+                    continue
+                if c.node >= n:
+                    raise TreeEditError(
+                        f"edit-log record {k} ({rec.kind}) does not match the tree: node {c.node} "
+                        f"did not exist after it but existed before"
+                    )
+                if not 0 <= b.action < uses.shape[0]:
+                    raise TreeEditError(
+                        f"edit-log record {k} ({rec.kind}): node {c.node} had action {b.action}, "
+                        f"not an action id in [0, {uses.shape[0]})"
+                    )
+                uses[action[c.node]] -= 1
+                uses[b.action] += 1
+                feature[c.node], threshold[c.node] = b.feature, b.threshold
+                left[c.node], right[c.node], action[c.node] = b.left, b.right, b.action
+                samples[c.node], detached[c.node] = b.n_node_samples, b.detached
+            if drop:
+                if n - len(drop) < 1:
+                    raise TreeEditError("an edit cannot remove the root")
+                for i in drop:
+                    uses[action[i]] -= 1
+                n -= len(drop)
+        for name, arr in zip(names, (feature, threshold, left, right, action, samples, detached),
+                             strict=True):
+            setattr(self, name, arr[:n].copy() if arr.shape[0] != n else arr)
+        self._action_names = self._action_names[:n_actions]
+        del log[since:]
+        self._changed()
 
     def n_plus(self, since: int = 0) -> int:
         """N+: nodes added, removed or changed since mark ``since`` (net of reverted edits).

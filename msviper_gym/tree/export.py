@@ -42,23 +42,27 @@ import builtins
 import keyword
 import re
 import textwrap
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from msviper_gym._version import __version__
+from msviper_gym.errors import short_repr
 from msviper_gym.tree.core import LEAF, DecisionTree, f32_cut
 from msviper_gym.tree.errors import TreeError, TreeStructureError
 
 __all__ = [
+    "MAX_DECIMALS",
     "TreeExportError",
     "export_c",
     "export_graphviz",
     "export_python",
     "export_text",
     "float32_cut",
+    "iter_text",
+    "printable",
 ]
 
 #: Deepest tree :func:`export_python` writes as nested ``if``/``else`` (CPython refuses more
@@ -82,6 +86,10 @@ _C_KEYWORDS = frozenset((
     "thread_local", "true", "typeof", "typeof_unqual",
 ))  # fmt: skip
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+#: Most digits after the point an export shows (a float64 holds 17 significant digits).
+MAX_DECIMALS = 40
 
 
 class TreeExportError(TreeError, ValueError):
@@ -177,6 +185,20 @@ def _one_line(text: str) -> str:
     return "".join(c if c.isprintable() else " " for c in text)
 
 
+def printable(text: Any, limit: int = 200) -> str:
+    """``text`` made safe to print on a terminal: one line, no control characters or escape
+    codes, no lone surrogates (each shown escaped, e.g. ``\\n``, ``\\x1b``, ``\\ud800``),
+    cut to ``limit`` characters with the full length said."""
+    text = str(text)
+    cut = len(text) > limit
+    head = text[:limit] if cut else text
+    out = "".join(
+        c if c.isprintable() else c.encode("unicode_escape", "backslashreplace").decode("ascii")
+        for c in head
+    )
+    return f"{out}... ({len(text)} chars)" if cut else out
+
+
 # ---------------------------------------------------------------------------- text
 def export_text(
     tree: DecisionTree,
@@ -205,18 +227,56 @@ def export_text(
         ``truncated branch of depth D`` line (``D`` counted in edges, as ``DecisionTree.depth``),
         or its ``action:`` line when it is a single leaf. ``None`` shows everything.
     decimals:
-        Digits after the point for thresholds.
+        Digits after the point for thresholds (0 to :data:`MAX_DECIMALS`).
     show_samples:
         Append the training-sample count to leaf (and truncation) lines.
     feature_names, action_names:
         Override the tree's own names (``feature_names`` must have ``n_features`` entries).
+
+    :func:`iter_text` gives the same text line by line, for output too large to hold at once.
+    """
+    return "".join(
+        line + "\n"
+        for line in iter_text(
+            tree,
+            max_depth=max_depth,
+            decimals=decimals,
+            show_samples=show_samples,
+            feature_names=feature_names,
+            action_names=action_names,
+        )
+    )
+
+
+def _check_decimals(decimals: Any) -> int:
+    if isinstance(decimals, bool) or not isinstance(decimals, int) or not (
+        0 <= decimals <= MAX_DECIMALS
+    ):
+        raise TreeExportError(
+            f"decimals must be an integer from 0 to {MAX_DECIMALS}, got {short_repr(decimals)}"
+        )
+    return decimals
+
+
+def iter_text(
+    tree: DecisionTree,
+    *,
+    max_depth: int | None = None,
+    decimals: int = 2,
+    show_samples: bool = False,
+    feature_names: Sequence[str] | None = None,
+    action_names: Sequence[str] | None = None,
+) -> Iterator[str]:
+    """Yield :func:`export_text`'s lines one at a time (without their newlines).
+
+    The options are checked and the tree walked before the first line is yielded; memory stays
+    proportional to the tree, not to the text (a deep chain's lines grow with their depth).
     """
     if max_depth is not None and (not isinstance(max_depth, int) or max_depth < 0):
         raise TreeExportError(
-            f"max_depth must be a non-negative integer or None, got {max_depth!r}"
+            f"max_depth must be a non-negative integer or None, got {short_repr(max_depth)}"
         )
-    if not isinstance(decimals, int) or decimals < 0:
-        raise TreeExportError(f"decimals must be a non-negative integer, got {decimals!r}")
+    _check_decimals(decimals)
     walk = _walk(tree)
     fnames = [
         _one_line(s)
@@ -224,35 +284,42 @@ def export_text(
     ]
     anames = [_one_line(s) for s in _names(action_names, tree.action_names, "action_names", None)]
     heights = _subtree_heights(tree, walk)
+    return _text_lines(tree, max_depth, decimals, show_samples, fnames, anames, heights)
 
+
+def _text_lines(
+    tree: DecisionTree,
+    max_depth: int | None,
+    decimals: int,
+    show_samples: bool,
+    fnames: list[str],
+    anames: list[str],
+    heights: dict[int, int],
+) -> Iterator[str]:
     def samples(i: int) -> str:
         return f" (samples: {int(tree.n_node_samples[i])})" if show_samples else ""
 
-    lines: list[str] = []
     # Work items: (node, level) to print a node whose lines sit at indentation ``level``, or a
-    # finished line (str) to emit when popped.
-    stack: list[tuple[int, int] | str] = [(0, 1)]
+    # finished line's node and level (negated level) to emit its "> threshold" line when popped.
+    stack: list[tuple[int, int]] = [(0, 1)]
     while stack:
-        item = stack.pop()
-        if isinstance(item, str):
-            lines.append(item)
+        i, level = stack.pop()
+        if level < 0:
+            indent = "|   " * (-level - 1) + "|---"
+            name = fnames[int(tree.feature[i])]
+            yield f"{indent} {name} >  {float(tree.threshold[i]):.{decimals}f}"
             continue
-        i, level = item
         indent = "|   " * (level - 1) + "|---"
         if tree.left[i] == LEAF:
-            lines.append(
-                f"{indent} action: {_action_name(anames, int(tree.action[i]))}{samples(i)}"
-            )
+            yield f"{indent} action: {_action_name(anames, int(tree.action[i]))}{samples(i)}"
         elif max_depth is not None and level > max_depth:
-            lines.append(f"{indent} truncated branch of depth {heights[i]}{samples(i)}")
+            yield f"{indent} truncated branch of depth {heights[i]}{samples(i)}"
         else:
             name = fnames[int(tree.feature[i])]
-            t = f"{float(tree.threshold[i]):.{decimals}f}"
-            lines.append(f"{indent} {name} <= {t}")
+            yield f"{indent} {name} <= {float(tree.threshold[i]):.{decimals}f}"
             stack.append((int(tree.right[i]), level + 1))
-            stack.append(f"{indent} {name} >  {t}")
+            stack.append((i, -level))
             stack.append((int(tree.left[i]), level + 1))
-    return "\n".join(lines) + "\n"
 
 
 def _subtree_heights(tree: DecisionTree, walk: _Walk) -> dict[int, int]:
@@ -322,8 +389,7 @@ def export_graphviz(
         raise TreeExportError(
             f"max_depth must be a non-negative integer or None, got {max_depth!r}"
         )
-    if not isinstance(decimals, int) or decimals < 0:
-        raise TreeExportError(f"decimals must be a non-negative integer, got {decimals!r}")
+    _check_decimals(decimals)
     marked: set[int] = set()
     for node in highlight or ():
         if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):

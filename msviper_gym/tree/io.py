@@ -41,12 +41,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from msviper_gym.errors import short_repr
 from msviper_gym.tree._checks import (
     MAX_FEATURES,
     MAX_NODES,
     check_action_names,
     check_feature_names,
     check_layout,
+    check_metadata,
     jsonable,
 )
 from msviper_gym.tree.core import DecisionTree
@@ -107,7 +109,7 @@ def tree_to_dict(tree: DecisionTree) -> dict[str, Any]:
         "feature_names": list(tree.feature_names),
         "action_names": list(tree.action_names),
         "layout": jsonable(tree.layout, "layout", TreeStructureError),
-        "metadata": jsonable(tree.metadata, "metadata", TreeStructureError),
+        "metadata": check_metadata(tree.metadata, "metadata", TreeStructureError),
         "nodes": {
             "feature": tree.feature.tolist(),
             "threshold": tree.threshold.tolist(),
@@ -207,11 +209,13 @@ def _reject_constant(name: str) -> None:
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in pairs:
-        if k in out:
-            raise TreeFormatError(f"the key {k!r} appears twice in one JSON object")
-        out[k] = v
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[str] = set()
+        for k, _ in pairs:
+            if k in seen:
+                raise TreeFormatError(f"the key {short_repr(k)} appears twice in one JSON object")
+            seen.add(k)
     return out
 
 
@@ -311,7 +315,9 @@ def tree_from_dict(
     unknown = sorted(set(data) - set(_KEYS))
     if unknown:
         raise TreeFormatError(
-            f"{source}: unknown keys {[u[:40] for u in unknown[:5]]} for version {version}; "
+            f"{source}: unknown keys {[u[:40] for u in unknown[:5]]}"
+            + (f" (and {len(unknown) - 5} more)" if len(unknown) > 5 else "")
+            + f" for version {version}; "
             f"expected {list(_KEYS)}"
         )
     n_features = _int(data, "n_features", 0, MAX_FEATURES, source)
@@ -319,7 +325,9 @@ def tree_from_dict(
     nodes = data["nodes"]
     if not isinstance(nodes, dict) or set(nodes) != set(_NODE_KEYS):
         got = sorted(nodes) if isinstance(nodes, dict) else type(nodes).__name__
-        raise TreeFormatError(f"{source}: nodes must hold exactly {list(_NODE_KEYS)}, got {got}")
+        raise TreeFormatError(
+            f"{source}: nodes must hold exactly {list(_NODE_KEYS)}, got {short_repr(got)}"
+        )
     arrays: dict[str, Any] = {k: _int_list(nodes[k], k, n, source) for k in _INT_ARRAYS}
     arrays["threshold"] = _float_list(nodes["threshold"], "threshold", n, source)
     det = data["detached"]
@@ -332,11 +340,10 @@ def tree_from_dict(
     feature_names = check_feature_names(data["feature_names"], n_features, TreeFormatError)
     action_names = check_action_names(data["action_names"], TreeFormatError)
     layout = check_layout(data["layout"], n_features, TreeFormatError)
-    if not isinstance(data["metadata"], dict):
-        raise TreeFormatError(
-            f"{source}: metadata must be an object, got {type(data['metadata']).__name__}"
-        )
-    metadata = jsonable(data["metadata"], "metadata", TreeFormatError)
+    try:
+        metadata = check_metadata(data["metadata"], "metadata", TreeFormatError)
+    except TreeFormatError as exc:
+        raise TreeFormatError(f"{source}: {exc}") from None
     records = parse_records(data["edit_log"], "edit_log")
     try:
         tree = cls(

@@ -290,3 +290,95 @@ def test_real_process_error_and_debug(good: Path, tmp_path: Path) -> None:
     proc = subprocess.run([*msviper_command(), "tree", "validate", str(good)],
                           capture_output=True, text=True, check=False)  # fmt: skip
     assert proc.returncode == 0 and proc.stdout.startswith("OK ")
+
+
+# ---------------------------------------------------------------------------- hostile content
+def test_names_are_printed_sanitised(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A newline, an escape code or a lone surrogate in a name cannot fake lines, colour the
+    terminal or make show fail where validate says OK."""
+    tree = make_tree()
+    names = list(FEATURES)
+    names[0] = "goal\nfake line\x1b[31m"
+    tree = DecisionTree(
+        feature=tree.feature, threshold=tree.threshold, left=tree.left, right=tree.right,
+        action=tree.action, n_features=4, feature_names=names,
+        action_names=["fwd\x1b[2J", "left", "right", "st\ud800op"],
+        metadata={"key\nwith newline": 1, "esc\x1b]0;title\x07": 2, "sur\udc80": 3},
+    )  # fmt: skip
+    path = tmp_path / "hostile.json"
+    tree.save(path)
+    code, out, err = run(capsys, "tree", "validate", str(path))
+    assert code == 0
+    for fmt in ("summary", "text"):
+        code, out, err = run(capsys, "tree", "show", str(path), "--format", fmt)
+        assert code == 0 and err == ""
+        assert "\x1b" not in out and "\x07" not in out
+        out.encode("utf-8")  # no lone surrogate reaches stdout
+        assert "fake line" not in out.splitlines()
+    code, out, _ = run(capsys, "tree", "show", str(path), "--format", "summary")
+    assert "key\\nwith newline" in out and "sur\\udc80" in out
+    assert len(out.splitlines()) == 10
+
+
+def test_show_streams_a_deep_chain(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from msviper_gym.cli import tree as cli_tree
+
+    depth = 5000
+    n = 2 * depth + 1
+    feature, left, right = np.full(n, -1), np.full(n, -1), np.full(n, -1)
+    for d in range(depth):
+        feature[2 * d], left[2 * d], right[2 * d] = 0, 2 * d + 1, 2 * d + 2
+    chain = DecisionTree(feature=feature, threshold=np.arange(n, dtype=float), left=left,
+                         right=right, action=np.zeros(n, dtype=int), n_features=1)  # fmt: skip
+    path = tmp_path / "chain.json"
+    chain.save(path)
+    expected = export_text(chain, max_depth=300)
+
+    def whole_text(*args, **kwargs):
+        raise AssertionError("tree show built the whole text")
+
+    monkeypatch.setattr(cli_tree, "export_text", whole_text)
+    code, out, _ = run(capsys, "tree", "show", str(path), "--max-depth", "300")
+    assert code == 0 and out == expected
+    code, out, _ = run(capsys, "tree", "show", str(path))
+    assert code == 0 and len(out.splitlines()) == 3 * depth + 1
+
+
+def test_huge_decimals_is_one_line(good: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "tree", "show", str(good), "--decimals", "1000000000")
+    assert code == 1 and out == ""
+    assert "decimals must be an integer from 0 to 40, got 1000000000" in one_error_line(err)
+    code, _, err = run(capsys, "tree", "export", str(good), "--to", "dot", "--decimals", "99")
+    assert code == 1 and "decimals" in one_error_line(err)
+
+
+def test_unwritable_output_is_found_before_the_tree_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _, err = run(capsys, "tree", "export", str(tmp_path / "missing.json"), "--to", "c",
+                       "-o", str(tmp_path / "no" / "p.c"))  # fmt: skip
+    assert code == 1 and "cannot write" in one_error_line(err) and "does not exist" in err
+
+
+def test_fix_and_envs_show_check_their_output_before_the_work(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import msviper_gym.fixes
+    from msviper_gym.cli import envs as cli_envs
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the work ran before the output was checked")
+
+    monkeypatch.setattr(msviper_gym.fixes, "fix_tree", no_work)
+    monkeypatch.setattr(cli_envs, "rollout_frames", no_work)
+    out = tmp_path / "no" / "fixed.json"
+    code, _, err = run(capsys, "fix", "freezing", str(good), "--env", "MSViper/Indoor-v0",
+                       "--out", str(out))  # fmt: skip
+    assert code == 1 and "does not exist" in one_error_line(err)
+    code, _, err = run(capsys, "fix", "freezing", str(good), "--env", "MSViper/Indoor-v0",
+                       "--out", str(tmp_path))  # fmt: skip
+    assert code == 1 and "is a folder" in one_error_line(err)
+    code, _, err = run(capsys, "envs", "show", "MSViper/Indoor-v0", "-o", str(out.with_suffix(".gif")))
+    assert code == 1 and "does not exist" in one_error_line(err)

@@ -306,6 +306,15 @@ def small() -> dict:
     return tree.to_dict()
 
 
+def both(*changes):
+    def change(d: dict) -> dict:
+        for c in changes:
+            d = c(d)
+        return d
+
+    return change
+
+
 def setting(path: str, value):
     def change(d: dict) -> dict:
         keys = path.split(".")
@@ -376,9 +385,16 @@ BAD_DATA = [
     (setting("edit_log.0.kind", "rotate"), r"edit_log\[0\]: unknown edit kind 'rotate'"),
     (setting("edit_log.0.nodes", [-1]), "nodes must be a list of node ids"),
     (setting("edit_log.0.changes", [[3, None]]), r"changes\[0\] must be \[node, before, after\]"),
-    (setting("edit_log.0.changes.0.2.4", 0), "edit log does not fit the tree.*left node 3 as"),
+    (setting("edit_log.0.changes.0.2.4", 0), "set_leaf_action record says action 1 but node 3"),
+    (
+        both(setting("edit_log.0.changes.0.1.5", 7), setting("edit_log.0.changes.0.2.5", 7)),
+        "edit log does not fit the tree.*left node 3 as",
+    ),
     (setting("edit_log.0.changes.0.1.1", float("inf")), "threshold must be a finite number"),
-    (setting("edit_log.0.changes.0.1.0", 7), "edit log does not fit the tree.*feature 7"),
+    (
+        setting("edit_log.0.changes.0.1.0", 7),
+        r"set_leaf_action record may change only \['action'\], but node 3 changes \['action', 'f",
+    ),
     (setting("edit_log.0.before", [1]), r"edit_log\[0\]: before must be an object"),
     (setting("edit_log.0.extra", 1), r"edit_log\[0\] has keys"),
 ]
