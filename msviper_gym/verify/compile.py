@@ -458,7 +458,7 @@ def compile_spec(
     if mismatch is not None:
         raise SpecError(
             f"the spec is written for another layout ({mismatch}); use a spec written for this "
-            "tree's layout (`msviper tree info TREE` shows it), or drop its [layout] table",
+            "tree's layout (the layout field of its file), or drop the spec's [layout] table",
             source=spec.source, key="layout",
         )
     dom = Domain.of(layout)

@@ -80,23 +80,18 @@ def _solve(
     """One MILP: feasibility of the bounds ``[lb, ub]`` with the property's structure; linear
     rows moved by ``shift`` margins (``+1`` relaxes, ``-1`` tightens)."""
     if np.any(lb > ub):
+        # crossed bounds, decided exactly here: they may be crossed by one float32 ulp (a
+        # region "> 0.5" against a leaf "<= 0.5"), far below HiGHS's tolerance, which would
+        # call such a box feasible
         return INFEASIBLE, None
     n = lb.shape[0]
-    used = set()
-    for g in cp.any_groups:
-        used.update(int(i) for i in g)
-    used.update(int(i) for i in cp.classes.ravel())
-    if cp.A.shape[0]:
-        used.update(int(i) for i in np.flatnonzero(np.any(cp.A != 0, axis=0)))
-    if action is not None and cp.prev_feature >= 0:
-        used.add(cp.prev_feature)
-    var = np.array(sorted(used), dtype=np.int64)
+    # every feature is a variable: HiGHS, not this code, decides even plain box feasibility
+    # (crossed bounds, integrality) — which keeps the backend independent of the box engine
+    var = np.arange(n, dtype=np.int64)
     pos = {int(f): k for k, f in enumerate(var)}
     m = len(var)
     extra = 1 if (action is not None and cp.prev_feature >= 0) else 0
     nv = m + extra
-    if nv == 0:
-        return FEASIBLE, np.zeros(n)
     vlb = np.concatenate([lb[var], np.zeros(extra)])
     vub = np.concatenate([ub[var], np.ones(extra)])
     integ = np.concatenate([(dom.kind[var] != REAL).astype(int), np.ones(extra, dtype=int)])
@@ -135,7 +130,10 @@ def _solve(
         # prev != a:  p <= a - 1 + M z   and   p >= a + 1 - M (1 - z)
         p = pos[cp.prev_feature]
         a = float(action)  # type: ignore[arg-type]
-        big = float(vub[p] - vlb[p]) + 2.0 if np.isfinite(vub[p] - vlb[p]) else 1e6
+        # large enough to switch either half-line off anywhere in [lb, ub]
+        big = max(float(vub[p]) - a + 1.0, a + 1.0 - float(vlb[p]), 1.0) + 1.0
+        if not np.isfinite(big):
+            big = 1e6
         r1 = np.zeros(nv)
         r1[p], r1[m] = 1.0, -big
         rows.append(r1)
