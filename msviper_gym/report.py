@@ -4,8 +4,11 @@ The building blocks of the reports that ``msviper demo`` and ``msviper experimen
 function does one thing and takes plain data (dicts, lists, arrays), so a report can be rebuilt
 from the JSON it saved:
 
-* text: :func:`fmt`, :func:`fmt_mean_std`, :func:`markdown_table`;
-* data files: :func:`to_jsonable`, :func:`write_json`, :func:`write_csv`, :func:`write_text`;
+* text: :func:`fmt`, :func:`fmt_mean_std`, :func:`fmt_summary`, :func:`markdown_table`
+  (``None`` and NaN cells read ``n/a`` everywhere);
+* the report folder: :func:`prepare_output_dir`;
+* data files: :func:`to_jsonable`, :func:`write_json`, :func:`write_csv`, :func:`write_text`,
+  :func:`write_gzip_text`;
 * trees: :func:`write_tree_files` (text, Graphviz DOT and JSON of a
   :class:`~msviper_gym.tree.DecisionTree`);
 * plots (matplotlib, drawn on an Agg canvas, never through ``pyplot``):
@@ -43,6 +46,7 @@ __all__ = [
     "Trajectory",
     "fmt",
     "fmt_mean_std",
+    "fmt_summary",
     "frame_extent",
     "markdown_table",
     "plot_learning_curves",
@@ -52,6 +56,7 @@ __all__ = [
     "record_trajectory",
     "to_jsonable",
     "write_csv",
+    "write_gzip_text",
     "write_json",
     "write_text",
     "write_tree_files",
@@ -114,6 +119,20 @@ def fmt_mean_std(values: Sequence[Any], kind: str = "float", digits: int = 3) ->
     return f"{fmt(mean, kind, digits)} ± {fmt(std, kind, digits)}"
 
 
+def fmt_summary(summary: Mapping[str, Any], kind: str = "float", digits: int = 3) -> str:
+    """``"mean ± std"`` of a summary already computed (``mean``, ``std``, ``n``), in the style of
+    :func:`fmt_mean_std`: one value prints alone, no value (``mean`` ``None``) prints ``"n/a"``."""
+    mean = summary.get("mean")
+    if mean is None:
+        return "n/a"
+    if int(summary.get("n") or 0) < 2:
+        return fmt(mean, kind, digits)
+    std = summary["std"]
+    if kind == "int":
+        return f"{float(mean):.0f} ± {float(std):.0f}"
+    return f"{fmt(mean, kind, digits)} ± {fmt(std, kind, digits)}"
+
+
 def _cell(value: Any) -> str:
     return str(value).replace("|", "\\|").replace("\n", " ")
 
@@ -144,10 +163,18 @@ def markdown_table(
 
 
 # ---------------------------------------------------------------------------- data files
-def prepare_output_dir(out: str | os.PathLike[str] | None, *, prefix: str = "report") -> Path:
+def prepare_output_dir(
+    out: str | os.PathLike[str] | None,
+    *,
+    prefix: str = "report",
+    overwrite: bool = False,
+    written: Sequence[str] = (),
+) -> Path:
     """Create and return the report folder: ``out``, or ``reports/<prefix>-<timestamp>`` when
-    ``None``. An existing non-empty folder is refused (a report never overwrites another), and
-    the folder is checked writable before any work is done."""
+    ``None``. An existing non-empty folder is refused (a report never overwrites another)
+    unless ``overwrite``: then the files the report writes (``written``: file names, and
+    folder names ending in ``/`` whose files are removed) are deleted first and everything else
+    is kept. The folder is checked writable before any work is done."""
     from datetime import datetime
 
     if out is None:
@@ -159,10 +186,24 @@ def prepare_output_dir(out: str | os.PathLike[str] | None, *, prefix: str = "rep
             k += 1
     else:
         path = Path(out)
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
-        raise ReportError(
-            f"output folder {str(path)!r} exists and is not empty; choose a new --out or remove it"
-        )
+    if path.exists() and not path.is_dir():
+        raise ReportError(f"output folder {str(path)!r} is a file; expected a directory (--out)")
+    if path.exists() and any(path.iterdir()):
+        if not overwrite:
+            raise ReportError(
+                f"output folder {str(path)!r} exists and is not empty; choose a new --out or "
+                "remove it" + (" (or pass --overwrite to replace the report in it)"
+                               if written else "")
+            )
+        for name in written:
+            target = path / name.rstrip("/")
+            if name.endswith("/"):
+                if target.is_dir():
+                    for f in target.iterdir():
+                        if f.is_file():
+                            f.unlink()
+            else:
+                target.unlink(missing_ok=True)
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / ".write-test"
@@ -182,7 +223,7 @@ def to_jsonable(obj: Any) -> Any:
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
-    if isinstance(obj, list | tuple | set | frozenset):
+    if isinstance(obj, list | tuple | set | frozenset | range):
         return [to_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
         return to_jsonable(obj.tolist())
@@ -200,11 +241,11 @@ def to_jsonable(obj: Any) -> Any:
     return str(obj)
 
 
-def write_json(path: str | os.PathLike[str], data: Any) -> Path:
+def write_json(path: str | os.PathLike[str], data: Any, *, indent: int = 2) -> Path:
     """Write ``data`` (through :func:`to_jsonable`) as indented strict JSON; return the path."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False)
+    text = json.dumps(to_jsonable(data), indent=indent, allow_nan=False)
     target.write_text(text + "\n", encoding="utf-8")
     return target
 
@@ -214,6 +255,19 @@ def write_text(path: str | os.PathLike[str], text: str) -> Path:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(text, encoding="utf-8")
+    return target
+
+
+def write_gzip_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8) gzip-compressed with a fixed timestamp, so that reruns give the
+    same bytes; return the path."""
+    import gzip
+
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(target, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw,
+                                                  mtime=0) as fh:
+        fh.write(text.encode("utf-8"))
     return target
 
 

@@ -53,7 +53,11 @@ __all__ = [
     "SeedRange",
     "SeedRangeError",
     "derive_seed",
+    "detection_seeds",
     "distiller_seeds",
+    "fix_seeds",
+    "heldout_seeds",
+    "test_seeds",
     "used_seeds",
 ]
 
@@ -163,3 +167,30 @@ def used_seeds(distillers: Mapping[str, Any]) -> tuple[set[int], set[int]]:
         train |= t
         select |= s
     return train, select
+
+
+# ---------------------------------------------------------------------------- the experiments
+def test_seeds(seed: int, n: int) -> range:
+    """The ``n`` held-out test seeds of distillation seed ``seed`` (demo, Table I):
+    ``3 * 2**29 + 1000 * seed + k``, ``k < n``."""
+    return TEST.block(seed, n)
+
+
+def fix_seeds(seed: int, n: int) -> range:
+    """The demo's fix seeds of ``seed``: the detection seed, then the ``n`` held-out episodes
+    measured before and after the fix (``FIX_OFFSET`` into the seed's test block)."""
+    if n + 1 > TEST_STRIDE - FIX_OFFSET:
+        raise SeedRangeError(
+            f"at most {TEST_STRIDE - FIX_OFFSET - 1} fix episodes per seed, got {n}"
+        )
+    return TEST.block(seed, n + 1, offset=FIX_OFFSET)
+
+
+def detection_seeds(seed: int, n: int) -> range:
+    """The ``n`` Table II detection seeds of distillation seed ``seed``."""
+    return TABLE2_DETECTION.block(seed, n)
+
+
+def heldout_seeds(seed: int, n: int) -> range:
+    """The ``n`` Table II held-out seeds of distillation seed ``seed``."""
+    return TABLE2_HELDOUT.block(seed, n)

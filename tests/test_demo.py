@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from msviper_gym.demo import (
+from msviper_gym.errors import MsviperError
+from msviper_gym.experiments.demo import (
     PIPELINE,
     QUICK_BUDGET,
     TEST_SEED_BASE,
@@ -18,13 +19,12 @@ from msviper_gym.demo import (
     DemoRun,
     PolicyEntry,
     Step,
-    held_out_seeds,
     run_demo,
-    used_seeds,
 )
-from msviper_gym.errors import MsviperError
 from msviper_gym.experts import as_expert
 from msviper_gym.report import ReportError
+from msviper_gym.seeds import SeedRangeError, used_seeds
+from msviper_gym.seeds import test_seeds as held_out_seeds
 from msviper_gym.tree import DecisionTree
 
 GOAL_ANGLE = 211  # feature index of the goal angle in the 213-feature observation
@@ -44,6 +44,17 @@ def steer(obs: np.ndarray) -> np.ndarray:
     """A batched goal-seeking expert: turn toward the goal, else drive forward."""
     angle = obs[:, GOAL_ANGLE]
     return np.where(angle > 0.3, 4, np.where(angle < -0.3, 0, 2))
+
+
+def steer_logits(obs: np.ndarray) -> np.ndarray:
+    """Logits that make ``steer``'s action the likely one (for the distiller's weighting)."""
+    logits = np.zeros((obs.shape[0], 15))
+    logits[np.arange(obs.shape[0]), steer(obs)] = 3.0 + np.abs(obs[:, GOAL_ANGLE])
+    return logits
+
+
+def steering_expert():
+    return as_expert(steer, log_probs=steer_logits)
 
 
 def tables(text: str) -> list[tuple[list[str], list[list[str]]]]:
@@ -77,8 +88,8 @@ def assert_png(path: Path) -> None:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> DemoRun:
     out = tmp_path_factory.mktemp("demo") / "report"
-    config = DemoConfig.quick_budget(out=str(out), seed=3)
-    return run_demo(config, expert=as_expert(steer), command="msviper demo --quick", verbose=False)
+    config = DemoConfig.quick_budget(out=str(out), seeds=(3,))
+    return run_demo(config, expert=steering_expert(), command="msviper demo --quick", verbose=False)
 
 
 # ---------------------------------------------------------------------------- the report
@@ -152,7 +163,7 @@ def test_metrics_json_is_strict_and_complete(run: DemoRun) -> None:
         raise AssertionError(f"non-strict JSON constant {name}")
 
     metrics = json.loads((run.out / "metrics.json").read_text(), parse_constant=no_constants)
-    assert metrics["config"]["seed"] == 3 and metrics["config"]["quick"] is True
+    assert metrics["config"]["seeds"] == [3] and metrics["config"]["quick"] is True
     assert metrics["config"]["n_iter"] == QUICK_BUDGET["n_iter"]
     assert metrics["scenarios"] == run.scenarios and metrics["final_stage"] == "crowd"
     assert set(metrics["policies"]) == {"expert", "ssviper", "msviper"}
@@ -243,9 +254,9 @@ def test_a_step_added_to_the_pipeline_gets_its_policy_tested_and_reported(tmp_pa
     k = [s.name for s in PIPELINE].index("evaluate")
     pipeline = [*PIPELINE[:k], Step("copy", copy_msviper, lambda c, n: 1.0), *PIPELINE[k:]]
     config = DemoConfig.quick_budget(
-        out=str(tmp_path / "r"), scenarios=("empty", "crowd"), test_stages="final"
+        out=str(tmp_path / "r"), curriculum=("empty", "crowd"), test_stages="final"
     )
-    run = run_demo(config, expert=as_expert(steer), verbose=False, pipeline=pipeline)
+    run = run_demo(config, expert=steering_expert(), verbose=False, pipeline=pipeline)
     readme = (run.out / "README.md").read_text()
     _, rows = tables(readme)[0]
     assert [r[0] for r in rows] == ["Expert NN", "SSVIPER", "MSVIPER", "MSVIPER copy"]
@@ -269,12 +280,16 @@ def test_bad_settings_fail_before_any_work(tmp_path: Path) -> None:
     with pytest.raises(DemoError, match="Did you mean 'final'"):
         DemoConfig(test_stages="finl").validate()
     with pytest.raises(DemoError, match="too large"):
-        DemoConfig(seed=10**6).validate()
+        DemoConfig(seeds=(10**6,)).validate()
+    with pytest.raises(DemoError, match="one seed"):
+        DemoConfig(seeds=(1, 2)).validate()
+    with pytest.raises(DemoError, match="at most 499 fix episodes"):
+        DemoConfig(n_fix_episodes=500).validate()
     full = tmp_path / "full"
     full.mkdir()
     (full / "x").write_text("x")
     with pytest.raises(ReportError, match="not empty"):
-        run_demo(DemoConfig.quick_budget(out=str(full)), expert=as_expert(steer), verbose=False)
+        run_demo(DemoConfig.quick_budget(out=str(full)), expert=steering_expert(), verbose=False)
 
 
 def test_held_out_seeds_sit_between_the_training_and_selection_ranges() -> None:
@@ -282,9 +297,15 @@ def test_held_out_seeds_sit_between_the_training_and_selection_ranges() -> None:
     assert seeds.start == 3 * 2**29 and len(seeds) == 50
     assert seeds.start > 2**30 + 1000 and seeds.stop < 2**31
     assert held_out_seeds(2, 5).start == seeds.start + 2000
-    with pytest.raises(DemoError):
+    with pytest.raises(SeedRangeError):
         held_out_seeds(0, 1001)
-    assert DemoConfig(seed=4).test_seed == held_out_seeds(4, 1)[0]
+    assert DemoConfig(seeds=(4,)).test_seed == held_out_seeds(4, 1)[0]
+
+
+def test_the_old_import_path_still_works() -> None:
+    import msviper_gym.demo as old
+
+    assert old.DemoConfig is DemoConfig and old.run_demo is run_demo
 
 
 # ---------------------------------------------------------------------------- detect and fix

@@ -1,8 +1,10 @@
-"""Experiments that reproduce the paper's results, each writing a report directory.
+"""The experiments: the demo and the paper's results, each writing a report directory.
 
 ========== ==========================================================================
 name       what it runs
 ========== ==========================================================================
+``demo``   the whole pipeline on one expert: SSVIPER and MSVIPER, tests on held-out
+           seeds, the freezing fix, plots and trajectory images (``msviper demo``)
 ``table1`` Table I: expert vs SSVIPER vs MSVIPER vs BC (and optionally VIPER) on
            Indoor-v0 over several seeds: reward/ts (test), nodes, depth, episode time,
            and tree size against total samples (the paper's sample-size figure)
@@ -11,15 +13,17 @@ name       what it runs
 ========== ==========================================================================
 
 Run one with ``msviper experiment NAME`` or from Python
-(``msviper_gym.experiments.table1.run_table1``). The modules load on first use.
+(``msviper_gym.experiments.table1.run_table1``). Every experiment's config extends the one run
+specification (:class:`~msviper_gym.experiments.spec.RunSpec`: env, expert, curriculum, seeds,
+budgets, test episodes, report folder); :data:`EXPERIMENTS`
+(:mod:`msviper_gym.experiments.registry`) lists them, and the command line is generated from
+it. Shared pieces: :mod:`~msviper_gym.experiments.curriculum` (the stages E),
+:mod:`~msviper_gym.experiments.expert` (the expert file), :mod:`msviper_gym.seeds` (every seed
+range) and :mod:`msviper_gym.report` (tables, plots, files). The modules load on first use.
 """
 
 from __future__ import annotations
 
-__all__ = ["EXPERIMENTS"]
+from msviper_gym.experiments.registry import EXPERIMENTS, Experiment, get_experiment
 
-#: Experiment name -> module that implements it (``run_<name>`` and ``<Name>Config``).
-EXPERIMENTS: dict[str, str] = {
-    "table1": "msviper_gym.experiments.table1",
-    "table2": "msviper_gym.experiments.table2",
-}
+__all__ = ["EXPERIMENTS", "Experiment", "get_experiment"]

@@ -14,7 +14,7 @@ For every seed ``s`` and every method, top to bottom (:func:`run_table1`):
    ``--viper-iter`` iterations, by default N × |E| so it gets as many iterations as MSVIPER
    rather than the reference 80: the report says which);
 2. test the expert and every tree on the final stage with ``n_test`` held-out episodes, reset
-   with seeds :func:`msviper_gym.demo.held_out_seeds` of ``s`` (checked disjoint from every
+   with seeds :func:`msviper_gym.seeds.test_seeds` of ``s`` (checked disjoint from every
    training and selection episode of the distillers);
 3. keep the selected tree's nodes and depth, the test metrics, and the whole history (tree size
    and candidate reward against total samples).
@@ -36,12 +36,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from msviper_gym._settings import check_positive_ints
-from msviper_gym.errors import MsviperError
+from msviper_gym.experiments.spec import EpisodeCaps, RunSpecError, positive_int, setting
 
 __all__ = [
     "METHODS",
@@ -73,72 +72,48 @@ LABELS = {
 _REFERENCE_VIPER_ITER = 80
 
 
-class Table1Error(MsviperError, ValueError):
+class Table1Error(RunSpecError):
     """Settings the experiment cannot run with."""
 
 
 @dataclass(frozen=True)
-class Table1Config:
-    """Every setting of a Table I run (written to the report).
+class Table1Config(EpisodeCaps):
+    """Every setting of a Table I run (written to the report): the
+    :class:`~msviper_gym.experiments.spec.RunSpec` fields (env, expert, curriculum E, seeds, N,
+    M, n_s, n_cv, test episodes on the final stage per policy and seed, report folder), l_t and
+    the step cap (:class:`~msviper_gym.experiments.spec.EpisodeCaps`), and
 
     Parameters
     ----------
-    expert:
-        Path of the expert's SB3 ``.zip``; ``None``: the shipped Indoor expert.
-    out:
-        Report directory (new or empty); ``None``: ``reports/table1-<timestamp>``.
-    seeds:
-        Distillation seeds; each gets its own held-out test seeds.
-    env_id, scenarios:
-        The env and its curriculum E (``None``: the env's own order).
-    n_iter, n_trajectories, sample_size, n_eval_episodes:
-        N, M, n_s, n_cv (the paper: 10, 10, 30,000, 20).
-    n_test_episodes:
-        Test episodes on the final stage per policy and seed.
     with_viper, viper_iter:
         Also run VIPER, for ``viper_iter`` iterations (``None``: N × |E|).
-    trajectory_length, max_steps:
-        l_t and the step cap of selection and test episodes (``None``: the env's limits).
     max_depth:
         CART depth cap of every distilled tree (``None``: grown to purity, as Algorithm 1
         states no cap); a sensitivity setting, reported with the results.
     """
 
-    expert: str | None = None
-    out: str | None = None
-    seeds: tuple[int, ...] = (0, 1, 2)
-    env_id: str = "MSViper/Indoor-v0"
-    scenarios: tuple[str, ...] | None = None
-    n_iter: int = 10
-    n_trajectories: int = 10
-    sample_size: int = 30_000
-    n_eval_episodes: int = 20
-    n_test_episodes: int = 50
-    with_viper: bool = False
-    viper_iter: int | None = None
-    trajectory_length: int | None = None
-    max_steps: int | None = None
-    max_depth: int | None = None
+    error: ClassVar[type[RunSpecError]] = Table1Error
 
-    def validate(self) -> None:
-        """Raise :class:`Table1Error` for a setting out of range."""
-        if not self.seeds:
-            raise Table1Error("give at least one seed (--seeds 0,1,2)")
-        if len(set(self.seeds)) != len(self.seeds):
-            raise Table1Error(f"seeds repeat: {list(self.seeds)}")
-        for s in self.seeds:
-            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-                raise Table1Error(f"seeds must be integers >= 0, got {s!r}")
-        check_positive_ints(
-            self,
-            ("n_iter", "n_trajectories", "sample_size", "n_eval_episodes", "n_test_episodes"),
-            Table1Error,
-            optional=("viper_iter", "trajectory_length", "max_steps", "max_depth"),
-        )
-        if self.scenarios is not None and (isinstance(self.scenarios, str) or not self.scenarios):
+    with_viper: bool = setting(False, "also run VIPER", check="bool")
+    viper_iter: int | None = setting(
+        None, "VIPER iterations (default: N x stages, as many as MSVIPER; the reference is 80)",
+        check="positive_int_or_none", parse=positive_int, metavar="V")
+    max_depth: int | None = setting(
+        None, "CART depth cap of every tree (default: none, grown to purity as in Algorithm 1)",
+        check="positive_int_or_none", parse=positive_int, metavar="D")
+
+    def check(self) -> None:
+        """VIPER's iterations only with VIPER; every seed's test seeds inside their range."""
+        from msviper_gym.seeds import SeedRangeError, test_seeds
+
+        if self.viper_iter is not None and not self.with_viper:
             raise Table1Error(
-                f"scenarios must be a non-empty list of names, got {self.scenarios!r}"
+                f"--viper-iter needs --with-viper (viper_iter={self.viper_iter}, with_viper=False)"
             )
+        try:
+            test_seeds(max(self.seeds), self.n_test_episodes)
+        except SeedRangeError as exc:
+            raise Table1Error(str(exc)) from None
 
     @property
     def methods(self) -> tuple[str, ...]:
@@ -389,7 +364,9 @@ def _distiller(
         return make_distiller("bc", **common)
     if method == "viper":
         return make_distiller("viper", n_iter=_viper_iter(config, scenarios), **common)
-    raise Table1Error(f"unknown method {method!r}; expected one of {list(METHODS)}")
+    from msviper_gym.errors import unknown_name_message
+
+    raise Table1Error(unknown_name_message("method", method, METHODS))
 
 
 def _iterations(method: str, config: Table1Config, scenarios: Sequence[str]) -> int:
@@ -426,23 +403,19 @@ def run_table1(
         TimeRemainingColumn,
     )
 
-    from msviper_gym.demo import (
-        held_out_seeds,
-        resolve_curriculum,
-        resolve_expert_path,
-        used_seeds,
-    )
     from msviper_gym.evaluation import evaluate
-    from msviper_gym.experts import as_expert, load_expert
+    from msviper_gym.experiments.curriculum import resolve_curriculum
+    from msviper_gym.experiments.expert import load_run_expert, resolve_expert_path
     from msviper_gym.report import prepare_output_dir
+    from msviper_gym.seeds import test_seeds, used_seeds
 
     config = config or Table1Config()
     config.validate()
     started = time.perf_counter()
-    expert_path = resolve_expert_path(config.expert, expert)
+    expert_path = resolve_expert_path(config.expert, expert, error=Table1Error)
     out = prepare_output_dir(config.out, prefix="table1")
-    expert_obj = as_expert(expert) if expert is not None else load_expert(expert_path)
-    scenarios = resolve_curriculum(config.env_id, config.scenarios)
+    expert_obj = load_run_expert(expert_path, expert)
+    scenarios = resolve_curriculum(config.env_id, config.curriculum, error=Table1Error)
     final = scenarios[-1]
     result = Table1Result(config=config, out=out, scenarios=scenarios, command=command)
     console = Console()
@@ -459,7 +432,7 @@ def run_table1(
         iterations = {m: _iterations(m, config, scenarios) for m in config.methods}
         task = progress.add_task("", total=len(config.seeds) * sum(iterations.values()))
         for seed in config.seeds:
-            test = held_out_seeds(seed, config.n_test_episodes)
+            test = test_seeds(seed, config.n_test_episodes)
             row: dict[str, dict[str, Any]] = {}
             distillers: dict[str, Any] = {}
             # 1. distil with every method

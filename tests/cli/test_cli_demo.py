@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import shlex
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from msviper_gym.cli import build_parser, main
+from msviper_gym.experiments import EXPERIMENTS
+from msviper_gym.experiments.demo import DemoConfig
 
 TINY_TABLE1 = [
     "--seeds",
@@ -70,8 +75,12 @@ def test_quick_demo_writes_the_report_and_prints_where(expert_zip, tmp_path, cap
     assert "distil MSVIPER" in printed and "ETA" in printed  # the progress display
     assert printed.rstrip().splitlines()[-1] == str(out / "README.md")
     readme = (out / "README.md").read_text()
-    # the exact command, every option explicit
-    assert f"msviper demo --expert {expert_zip} --out {out} --seed 0 --quick" in readme
+    # the exact command, every option explicit: parsed again, it gives the same settings
+    command = json.loads((out / "metrics.json").read_text())["command"]
+    assert command.startswith(f"msviper demo --env MSViper/Indoor-v0 --expert {expert_zip} ")
+    assert f"`{command}`" in readme and "--seed 0" in command and command.endswith(" --quick")
+    again = EXPERIMENTS["demo"].config_from(build_parser().parse_args(shlex.split(command)[1:]))
+    assert again == DemoConfig.quick_budget(expert=str(expert_zip), out=str(out))
     assert "| Expert NN |" in readme and "| MSVIPER |" in readme
     for rel in (
         "metrics.json",
@@ -149,15 +158,28 @@ def test_option_errors(capsys) -> None:
 
 def test_both_commands_are_registered_once() -> None:
     parser = build_parser()
-    args = parser.parse_args(["experiment", "table1"])
-    assert (args.n_iter, args.trajectories, args.sample_size, args.eval_episodes) == (
+    table1 = EXPERIMENTS["table1"].config_from(parser.parse_args(["experiment", "table1"]))
+    assert (table1.n_iter, table1.n_trajectories, table1.sample_size, table1.n_eval_episodes) == (
         10,
         10,
         30_000,
         20,
     )  # the paper's settings by default
-    assert args.seeds == (0, 1, 2) and not args.with_viper
-    assert parser.parse_args(["demo"]).seed == 0
+    assert table1.seeds == (0, 1, 2) and not table1.with_viper
+    demo = EXPERIMENTS["demo"]
+    assert demo.config_from(parser.parse_args(["demo"])) == DemoConfig()
+    assert demo.config_from(parser.parse_args(["experiment", "demo", "--seed", "4"])).seed == 4
+    quick = demo.config_from(parser.parse_args(["demo", "--quick", "--n-iter", "2"]))
+    assert quick == replace(DemoConfig.quick_budget(), n_iter=2)
+
+
+def test_old_option_spellings_still_parse() -> None:
+    parser = build_parser()
+    args = parser.parse_args(
+        ["experiment", "table1", "--scenarios", "empty,crowd", "--n-trajectories", "3"]
+    )
+    config = EXPERIMENTS["table1"].config_from(args)
+    assert config.curriculum == ("empty", "crowd") and config.n_trajectories == 3
 
 
 @pytest.mark.slow
@@ -176,6 +198,7 @@ def test_table1_from_the_command_line(expert_zip, tmp_path, capsys) -> None:
     assert main(argv) == 0
     assert capsys.readouterr().out.strip() == str(out / "README.md")
     readme = (out / "README.md").read_text()
-    assert "msviper experiment table1 --expert" in readme and "--seeds 0,1" in readme
+    assert f"msviper experiment table1 --env MSViper/Indoor-v0 --expert {expert_zip}" in readme
+    assert "--seeds 0,1" in readme and "--curriculum empty,crowd" in readme
     assert "## What the numbers show" in readme
     assert (out / "size_vs_samples.png").is_file() and (out / "results.json").is_file()

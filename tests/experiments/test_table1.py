@@ -100,12 +100,16 @@ def test_size_at_equal_samples_interpolates_over_the_common_range() -> None:
 
 
 def test_bad_settings_are_refused() -> None:
-    with pytest.raises(Table1Error, match="at least one seed"):
+    with pytest.raises(Table1Error, match="seeds must be a non-empty list"):
         Table1Config(seeds=()).validate()
     with pytest.raises(Table1Error, match="repeat"):
         Table1Config(seeds=(1, 1)).validate()
     with pytest.raises(Table1Error, match="sample_size must be a positive integer"):
         Table1Config(sample_size=0).validate()
+    with pytest.raises(Table1Error, match="--viper-iter needs --with-viper"):
+        Table1Config(viper_iter=3).validate()
+    with pytest.raises(Table1Error, match="too large"):
+        Table1Config(seeds=(10**6,)).validate()
     assert Table1Config().methods == ("ssviper", "msviper", "bc")
     assert Table1Config(with_viper=True).methods[-1] == "viper"
     paper = (
@@ -123,7 +127,7 @@ def test_a_tiny_two_seed_run_writes_the_report(tmp_path) -> None:
     config = Table1Config(
         out=str(tmp_path / "t1"),
         seeds=(0, 1),
-        scenarios=("empty", "crowd"),
+        curriculum=("empty", "crowd"),
         n_iter=2,
         n_trajectories=2,
         sample_size=300,

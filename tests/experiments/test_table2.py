@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -31,6 +32,7 @@ from msviper_gym.experiments.table2 import (
 from msviper_gym.experts import as_expert
 from msviper_gym.metrics import efficiency
 from msviper_gym.plugins import check_options, get_detector, get_modifier
+from msviper_gym.report import ReportError
 from msviper_gym.rollouts import Episode
 from msviper_gym.tree import DecisionTree
 
@@ -42,6 +44,17 @@ def spin_or_steer(obs: np.ndarray) -> np.ndarray:
     angle = obs[:, GOAL_ANGLE]
     steer = np.where(angle > 0.3, 4, np.where(angle < -0.3, 0, 2))
     return np.where(angle > 1.2, 5, np.where(angle < -1.2, 1, steer))
+
+
+def spin_or_steer_expert():
+    """``spin_or_steer`` with logits that make its action the likely one (for the weighting)."""
+
+    def logits(obs: np.ndarray) -> np.ndarray:
+        out = np.zeros((obs.shape[0], 15))
+        out[np.arange(obs.shape[0]), spin_or_steer(obs)] = 3.0 + np.abs(obs[:, GOAL_ANGLE])
+        return out
+
+    return as_expert(spin_or_steer, log_probs=logits)
 
 
 def cand(target: float, n_plus: int, success: float = 0.5, final: float = 0.5) -> dict:
@@ -128,7 +141,7 @@ def test_freeze_anatomy_tells_a_dither_from_a_stop() -> None:
 
 # ---------------------------------------------------------------------------- settings
 def test_bad_settings_are_refused() -> None:
-    with pytest.raises(Table2Error, match="distinct seeds"):
+    with pytest.raises(Table2Error, match="seeds must be distinct"):
         Table2Config(seeds=(0, 0)).validate()
     with pytest.raises(Table2Error, match="unknown row"):
         Table2Config(rows=("freezin",)).validate()
@@ -136,6 +149,12 @@ def test_bad_settings_are_refused() -> None:
         Table2Config(n_detection_episodes=10, oscillation_detection_episodes=(20,)).validate()
     with pytest.raises(Table2Error, match="n_test_episodes"):
         Table2Config(n_test_episodes=0).validate()
+    with pytest.raises(Table2Error, match="too large"):
+        Table2Config(seeds=(30_000,)).validate()
+    with pytest.raises(Table2Error, match="max_success_drop must be a number in"):
+        Table2Config(max_success_drop=2.0).validate()
+    assert Table2Config(sample_size=700).n_s(ROWS["oscillation"]) == 700
+    assert Table2Config().n_s(ROWS["oscillation"]) == 30_000
 
 
 def test_the_command_line_builds_the_config(tmp_path) -> None:
@@ -165,7 +184,7 @@ def test_a_tiny_run_writes_the_report(tmp_path) -> None:
         n_side_episodes=2,
         n_expert_episodes=2,
     )
-    result = run_table2(config, expert=as_expert(spin_or_steer), command="table2 ...",
+    result = run_table2(config, expert=spin_or_steer_expert(), command="table2 ...",
                         verbose=False)
     out = result.out
     data = json.loads((out / "results.json").read_text())
@@ -195,5 +214,14 @@ def test_a_tiny_run_writes_the_report(tmp_path) -> None:
     assert any(c["n_plus"] > 0 for c in data["per_seed"]["freezing"]["0"]["candidates"])
     readme = (out / "README.md").read_text()
     assert "table2 ..." in readme and "## Table II" in readme and "paper" in readme
-    with pytest.raises(Table2Error, match="not empty"):
-        run_table2(config, expert=as_expert(spin_or_steer), verbose=False)
+    with pytest.raises(ReportError, match="pass --overwrite"):
+        run_table2(config, expert=spin_or_steer_expert(), verbose=False)
+    # with overwrite, the report is replaced and other files in the folder are kept
+    (out / "notes.txt").write_text("mine")
+    again = run_table2(replace(config, overwrite=True), expert=spin_or_steer_expert(),
+                       command="table2 ...", verbose=False)
+    assert (again.out / "notes.txt").read_text() == "mine"
+    rerun = json.loads((out / "results.json").read_text())["per_seed"]
+    for row in ("freezing", "oscillation"):  # the same seeds give the same numbers
+        assert rerun[row]["0"]["candidates"] == data["per_seed"][row]["0"]["candidates"]
+        assert rerun[row]["0"]["fix"] == data["per_seed"][row]["0"]["fix"]

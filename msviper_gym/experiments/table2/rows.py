@@ -1,15 +1,15 @@
-"""What Table II is made of: the paper's figures, the rows, the metrics kept, the seed ranges.
+"""What Table II is made of: the paper's figures, the rows and the metrics kept.
 
-Part of :mod:`msviper_gym.experiments.table2` (which re-exports every name here).
+Its seed ranges are :data:`msviper_gym.seeds.TABLE2_DETECTION` and
+:data:`msviper_gym.seeds.TABLE2_HELDOUT`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
-from msviper_gym.errors import MsviperError
+__all__ = ["METRICS", "PAPER_TABLE2", "ROWS", "TAIL_STEPS", "RowSpec"]
 
 PAPER_TABLE2: dict[str, dict[str, float]] = {
     "freezing": {"n_s": 5000, "N1": 319, "N2": 319, "N+": 12, "M1": 1.00, "M2": 0.05,
@@ -18,23 +18,12 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
                     "e_O": 0.085, "e_R": 121.7},
 }
 
-#: First detection seed (distillation seed ``s`` adds ``SEED_STRIDE * s``).
-DETECTION_SEED_BASE = 2**30 + 2**26
-#: First held-out seed (distillation seed ``s`` adds ``SEED_STRIDE * s``).
-HELDOUT_SEED_BASE = 2**30 + 2**28
-SEED_STRIDE = 10_000
-_SEED_CEILING = 2**31  # the distiller's selection seeds start here
-
 #: Metrics kept from every evaluation.
 METRICS = ("n_episodes", "success_rate", "collision_rate", "freezing_rate", "timeout_rate",
            "oscillation_rate", "oscillating_episode_rate", "mean_abs_delta_omega",
            "reward_per_timestep", "mean_length")
 #: Steps at the end of a frozen episode that :func:`freeze_anatomy` looks at.
 TAIL_STEPS = 100
-
-
-class Table2Error(MsviperError, ValueError):
-    """Settings the experiment cannot run with."""
 
 
 @dataclass(frozen=True)
@@ -63,26 +52,3 @@ ROWS: dict[str, RowSpec] = {
                                "freezing"),
     "oscillation": RowSpec("oscillation", "oscillation", "doorway", (), 30000, "oscillation"),
 }
-
-
-# ---------------------------------------------------------------------------- seeds
-def detection_seeds(seed: int, n: int) -> range:
-    """The ``n`` detection seeds of distillation seed ``seed``."""
-    start = DETECTION_SEED_BASE + SEED_STRIDE * int(seed)
-    return range(start, start + int(n))
-
-
-def heldout_seeds(seed: int, n: int) -> range:
-    """The ``n`` held-out seeds of distillation seed ``seed``."""
-    start = HELDOUT_SEED_BASE + SEED_STRIDE * int(seed)
-    return range(start, start + int(n))
-
-
-def _distiller_seeds(distiller: Any) -> set[int]:
-    """Every episode seed a fitted distiller trained or selected on (from ``history_``)."""
-    used: set[int] = set()
-    m = int(distiller.n_trajectories)
-    for row in distiller.history_:
-        used.update(range(int(row["rollout_seed"]), int(row["rollout_seed"]) + m))
-        used.update(int(tr["seed"]) for tr in row.get("eval_trials", []))
-    return used

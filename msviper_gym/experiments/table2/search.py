@@ -1,8 +1,5 @@
-"""Table II's option search: the candidate grids, trying one on a tree, choosing one.
-
-Part of :mod:`msviper_gym.experiments.table2` (which re-exports every name here); see its
-docstring, step 2.
-"""
+"""Table II's option search: the candidate grids, trying one on a tree, choosing one
+(:mod:`msviper_gym.experiments.table2`, step 2)."""
 
 from __future__ import annotations
 
@@ -11,11 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.experiments._table2_spec import Table2Error
+from msviper_gym.experiments.table2.config import Table2Error
+
+__all__ = ["action_with", "freezing_grid", "oscillation_grid", "select_candidate", "try_options"]
 
 
 # ---------------------------------------------------------------------------- candidates
-def _action_with(table: Any, linear: float, angular: float) -> int:
+def action_with(table: Any, linear: float, angular: float) -> int:
+    """The first action of ``table`` with fractions (``linear``, ``angular``)."""
     hits = np.flatnonzero(np.all(np.isclose(table.fractions, [linear, angular]), axis=1))
     if not hits.size:
         raise Table2Error(f"the action table {table.name!r} has no action ({linear}, {angular})")
@@ -38,10 +38,10 @@ def freezing_grid(table: Any) -> list[dict[str, Any]]:
              {"m_a": 0, "rule": "forced"}]
     turns: list[dict[str, int]] = [
         {},
-        {"right_action": _action_with(table, 0.4, -1.0),
-         "left_action": _action_with(table, 0.4, 1.0)},
-        {"right_action": _action_with(table, 0.4, -0.4),
-         "left_action": _action_with(table, 0.4, 0.4)},
+        {"right_action": action_with(table, 0.4, -1.0),
+         "left_action": action_with(table, 0.4, 1.0)},
+        {"right_action": action_with(table, 0.4, -0.4),
+         "left_action": action_with(table, 0.4, 0.4)},
     ]
     grid = []
     for stops in stop_sets:
@@ -94,7 +94,7 @@ def select_candidate(
     return best, bool(feasible)
 
 
-def _modify(tree: Any, behaviour: str, env_id: str, scenario: str, seeds: range,
+def try_options(tree: Any, behaviour: str, env_id: str, scenario: str, seeds: range,
             options: Mapping[str, Any], n_actions: int) -> Any:
     """Detect and modify a copy of ``tree`` with ``options`` (nothing measured)."""
     from msviper_gym.fixes import apply_modifier, run_detector

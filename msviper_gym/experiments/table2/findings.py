@@ -1,8 +1,5 @@
 """Table II's summaries: statistics over seeds, and the findings and analysis computed from
-the results.
-
-Part of :mod:`msviper_gym.experiments.table2` (which re-exports every name here).
-"""
+the results."""
 
 from __future__ import annotations
 
@@ -12,11 +9,22 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from msviper_gym.experiments._table2_format import _ms, _opt_text, _pct
-from msviper_gym.experiments._table2_spec import PAPER_TABLE2, ROWS, TAIL_STEPS
+from msviper_gym.experiments.table2.rows import PAPER_TABLE2, ROWS, TAIL_STEPS
+from msviper_gym.experiments.table2.text import options_text, pct
+from msviper_gym.report import fmt_summary
 
 if TYPE_CHECKING:
-    from msviper_gym.experiments.table2 import Table2Result
+    from msviper_gym.experiments.table2.config import Table2Result
+
+__all__ = [
+    "AGG_KEYS",
+    "aggregate",
+    "analysis",
+    "findings",
+    "freeze_totals",
+    "row_values",
+    "summarize_values",
+]
 
 
 # ---------------------------------------------------------------------------- statistics
@@ -35,14 +43,15 @@ def _isnan(v: Any) -> bool:
 
 
 # ---------------------------------------------------------------------------- aggregate
-_AGG_KEYS = ("N1", "N2", "N+", "M1", "M2", "cut", "e_O", "e_R", "success_before",
+AGG_KEYS = ("N1", "N2", "N+", "M1", "M2", "cut", "e_O", "e_R", "success_before",
              "success_after", "collision_before", "collision_after", "success_change")
 
 
-def _row_values(entry: Mapping[str, Any], metric: str | None = None) -> dict[str, Any]:
+def row_values(entry: Mapping[str, Any], metric: str | None = None) -> dict[str, Any]:
+    """The :data:`AGG_KEYS` of one seed's entry (for ``metric``, default the row's target)."""
     f = entry.get("fix")
     if not f:
-        return {k: None for k in _AGG_KEYS}
+        return {k: None for k in AGG_KEYS}
     eff = f["efficiency"][metric or entry["target_metric"]]
     return {
         "N1": f["N1"], "N2": f["N2"], "N+": f["N+"], "M1": eff["M1"], "M2": eff["M2"],
@@ -53,7 +62,8 @@ def _row_values(entry: Mapping[str, Any], metric: str | None = None) -> dict[str
     }
 
 
-def _aggregate(result: Table2Result) -> dict[str, dict[str, Any]]:
+def aggregate(result: Table2Result) -> dict[str, dict[str, Any]]:
+    """Per row (and per extra oscillation metric): :func:`summarize_values` of every key."""
     out: dict[str, dict[str, Any]] = {}
     for row_name, seeds in result.per_seed.items():
         metrics = [None]
@@ -61,9 +71,9 @@ def _aggregate(result: Table2Result) -> dict[str, dict[str, Any]]:
             metrics += ["oscillating_episode_rate", "mean_abs_delta_omega"]
         for metric in metrics:
             label = row_name if metric is None else f"{row_name}:{metric}"
-            per = [_row_values(seeds[s], metric) for s in sorted(seeds)]
-            out[label] = {k: summarize_values([p[k] for p in per]) for k in _AGG_KEYS}
-            out[label]["n_s"] = ROWS[row_name].sample_size
+            per = [row_values(seeds[s], metric) for s in sorted(seeds)]
+            out[label] = {k: summarize_values([p[k] for p in per]) for k in AGG_KEYS}
+            out[label]["n_s"] = result.config.n_s(ROWS[row_name])
     return out
 
 
@@ -90,9 +100,9 @@ def findings(result: Table2Result) -> list[str]:
         cuts = [seeds[s]["fix"]["efficiency"][seeds[s]["target_metric"]]["cut"] for s in fixed]
         cut_text = "undefined (M1 = 0)" if cut is None else (
             f"{100 * cut:.0f}%; per seed " + ", ".join(
-                "–" if c is None else f"{100 * c:.0f}%" for c in cuts))
+                "n/a" if c is None else f"{100 * c:.0f}%" for c in cuts))
         out.append(
-            f"`{row_name}` ({row.scenario}): the {metric} went from {_pct(m1)} to {_pct(m2)} "
+            f"`{row_name}` ({row.scenario}): the {metric} went from {pct(m1)} to {pct(m2)} "
             f"on held-out seeds (mean over {len(fixed)} seed{'s' if len(fixed) > 1 else ''}; "
             f"cut {cut_text}), success changed by {100 * ds:+.1f} points; "
             f"the aim (cut ≥ 90%, success down ≤ {100 * drop:.0f} points) is met in "
@@ -112,14 +122,14 @@ def findings(result: Table2Result) -> list[str]:
             best = min(changing, key=lambda c: c["target"])
             pick = e["candidates"][e["chosen"]]
             if best["target"] < pick["target"]:
-                fix_ok = _pct(base["fix_scenario"]["success_rate"])
-                final_ok = _pct(base["final_stage"]["success_rate"])
+                fix_ok = pct(base["fix_scenario"]["success_rate"])
+                final_ok = pct(base["final_stage"]["success_rate"])
                 out.append(
                     f"`{row_name}` seed {s}: the lowest target on the detection seeds "
-                    f"({_pct(best['target'])}, `{_opt_text(best['options'])}`, N+ "
+                    f"({pct(best['target'])}, `{options_text(best['options'])}`, N+ "
                     f"{best['n_plus']}) was not chosen: success {fix_ok} → "
-                    f"{_pct(best['success'])} in `{row.scenario}`, {final_ok} → "
-                    f"{_pct(best['final_success'])} in `{result.curriculum[-1]}`.")
+                    f"{pct(best['success'])} in `{row.scenario}`, {final_ok} → "
+                    f"{pct(best['final_success'])} in `{result.curriculum[-1]}`.")
         per = [seeds[s]["per_scenario"] for s in fixed if seeds[s].get("per_scenario")]
         if per:
             drops = {sc: float(np.mean([p[sc]["after"]["success_rate"]
@@ -161,15 +171,15 @@ def findings(result: Table2Result) -> list[str]:
                 )
             opts = [seeds[s]["fix"]["options"] for s in fixed]
             out.append(f"`{row_name}`: options chosen on the detection seeds: "
-                       + "; ".join(f"seed {s}: `{_opt_text(o)}`" for s, o in zip(fixed, opts,
+                       + "; ".join(f"seed {s}: `{options_text(o)}`" for s, o in zip(fixed, opts,
                                                                                   strict=True)))
         else:
             alt = result.aggregate.get(f"{row_name}:oscillating_episode_rate", {})
             dw = result.aggregate.get(f"{row_name}:mean_abs_delta_omega", {})
             if alt and alt["M1"]["mean"] is not None:
                 out.append(
-                    f"`{row_name}`: episodes with any oscillation {_pct(alt['M1']['mean'])} → "
-                    f"{_pct(alt['M2']['mean'])} (the paper: 96% → 6%); mean |Δω| "
+                    f"`{row_name}`: episodes with any oscillation {pct(alt['M1']['mean'])} → "
+                    f"{pct(alt['M2']['mean'])} (the paper: 96% → 6%); mean |Δω| "
                     f"{dw['M1']['mean']:.3f} → {dw['M2']['mean']:.3f}.")
             cov = [seeds[s]["anatomy"]["after"]["share_at_nodes"] for s in fixed]
             cov = [c for c in cov if c is not None]
@@ -185,12 +195,12 @@ def findings(result: Table2Result) -> list[str]:
             opts = [seeds[s]["fix"]["options"] | {"n_e": seeds[s]["fix"]["n_detection_episodes"]}
                     for s in fixed]
             out.append(f"`{row_name}`: options chosen on the detection seeds: "
-                       + "; ".join(f"seed {s}: `{_opt_text(o)}`" for s, o in zip(fixed, opts,
+                       + "; ".join(f"seed {s}: `{options_text(o)}`" for s, o in zip(fixed, opts,
                                                                                   strict=True)))
     return out
 
 
-def _freeze_totals(anatomies: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def freeze_totals(anatomies: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Frozen and dithering episodes, and the mean shares, over several anatomies."""
     frozen = sum(a["n_frozen"] for a in anatomies)
     out: dict[str, Any] = {"n_frozen": frozen,
@@ -203,7 +213,7 @@ def _freeze_totals(anatomies: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _analysis(result: Table2Result) -> list[str]:
+def analysis(result: Table2Result) -> list[str]:
     """The analysis paragraphs, every claim computed from the results."""
     out = []
     rows = result.config.rows
@@ -218,36 +228,36 @@ def _analysis(result: Table2Result) -> list[str]:
         e_text = "the curriculum + " + ", ".join(f"`{s}`" for s in row.extra_scenarios) \
             if row.extra_scenarios else "the curriculum only"
         if row.behaviour == "freezing":
-            before = _freeze_totals([e["anatomy"]["before"] for e in entries])
-            after = _freeze_totals([e["anatomy"]["after"] for e in entries])
+            before = freeze_totals([e["anatomy"]["before"] for e in entries])
+            after = freeze_totals([e["anatomy"]["after"] for e in entries])
             ex_an = ex.get("freeze_anatomy") or {}
             text = (f"- **`{r}`** (tree over {e_text}): initial freezing rate in "
-                    f"`{row.scenario}` {_ms(a['M1'], 'pct')} (paper {100 * paper['M1']:.0f}%; "
-                    f"expert {_pct(ex.get('freezing_rate'))}). ")
+                    f"`{row.scenario}` {fmt_summary(a['M1'], 'percent')} (paper {100 * paper['M1']:.0f}%; "
+                    f"expert {pct(ex.get('freezing_rate'))}). ")
             if before["n_frozen"]:
                 text += (
                     f"Of the {before['n_frozen']} frozen held-out episodes, "
                     f"{before['n_dithering']} end dithering on the spot (last {TAIL_STEPS} "
-                    f"steps: {_pct(before['zero_linear_share'])} zero-linear actions, stop "
-                    f"action {_pct(before['stop_share'])})")
+                    f"steps: {pct(before['zero_linear_share'])} zero-linear actions, stop "
+                    f"action {pct(before['stop_share'])})")
                 if ex_an.get("n_frozen"):
                     text += (f"; the expert's frozen episodes do the same "
                              f"({ex_an['n_dithering']} of {ex_an['n_frozen']} dither)")
                 text += (
                     ". The paper's default detector (a_F = the stop action, m_A = 0) flags "
-                    f"{_pct(before['share_of_tail_leaves_flagged_by_paper_defaults'])} of the "
+                    f"{pct(before['share_of_tail_leaves_flagged_by_paper_defaults'])} of the "
                     "leaves those episodes end in, the chosen options "
-                    f"{_pct(before['share_of_tail_leaves_flagged_by_chosen'])}. Algorithm 3 "
+                    f"{pct(before['share_of_tail_leaves_flagged_by_chosen'])}. Algorithm 3 "
                     "gives a flagged leaf a pure rotation, which a rotating leaf already has; "
                     "the grid therefore also offers the modifier's `right_action`/"
                     "`left_action` with forward motion. ")
             else:
                 text += "No held-out episode froze before the fix, so there was nothing to cut. "
             cut = a["cut"]["mean"]
-            text += (f"After the fix: {_ms(a['M2'], 'pct')} freezing"
+            text += (f"After the fix: {fmt_summary(a['M2'], 'percent')} freezing"
                      + (f" (cut {100 * cut:.0f}%)" if cut is not None else "")
                      + f", {after['n_frozen']} frozen episodes, success "
-                     f"{_ms(a['success_before'], 'pct')} → {_ms(a['success_after'], 'pct')}.")
+                     f"{fmt_summary(a['success_before'], 'percent')} → {fmt_summary(a['success_after'], 'percent')}.")
             out.append(text)
         else:
             alt = result.aggregate[f"{r}:oscillating_episode_rate"]
@@ -256,12 +266,12 @@ def _analysis(result: Table2Result) -> list[str]:
                    if e["anatomy"]["after"]["share_at_nodes"] is not None]
             slowed = [e["anatomy"]["n_slowed_leaves"] for e in entries]
             text = (f"- **`{r}`** (tree over {e_text}): in `{row.scenario}` the tree "
-                    f"oscillates in {_ms(a['M1'], 'pct')} of timesteps and "
-                    f"{_ms(alt['M1'], 'pct')} of episodes (paper {100 * paper['M1']:.0f}%; "
-                    f"expert {_pct(ex.get('oscillation_rate'))} of timesteps, "
-                    f"{_pct(ex.get('oscillating_episode_rate'))} of episodes). After the fix: "
-                    f"{_ms(a['M2'], 'pct')} of timesteps, {_ms(alt['M2'], 'pct')} of episodes, "
-                    f"mean |Δω| {_ms(dw['M1'])} → {_ms(dw['M2'])}. Algorithm 5 gives a leaf the "
+                    f"oscillates in {fmt_summary(a['M1'], 'percent')} of timesteps and "
+                    f"{fmt_summary(alt['M1'], 'percent')} of episodes (paper {100 * paper['M1']:.0f}%; "
+                    f"expert {pct(ex.get('oscillation_rate'))} of timesteps, "
+                    f"{pct(ex.get('oscillating_episode_rate'))} of episodes). After the fix: "
+                    f"{fmt_summary(a['M2'], 'percent')} of timesteps, {fmt_summary(alt['M2'], 'percent')} of episodes, "
+                    f"mean |Δω| {fmt_summary(dw['M1'])} → {fmt_summary(dw['M2'])}. Algorithm 5 gives a leaf the "
                     "reduced-magnitude counterpart of its action, which turns the same way "
                     "(|ω| 1.0 → 0.4), while the oscillation rule looks only at turn directions: "
                     "a slowed leaf still counts as oscillating unless the slower motion changes "

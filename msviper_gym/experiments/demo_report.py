@@ -1,10 +1,10 @@
 """The report of a demo run: README.md, metrics.json and the files they link, written by
-:func:`write_report`, the last step of :data:`msviper_gym.demo.PIPELINE`.
+:func:`write_report`, the last step of :data:`msviper_gym.experiments.demo.PIPELINE`.
 
 README.md puts the results table first, then the pictures, the trees and every setting (see
-:func:`_readme`); metrics.json holds everything measured (see :func:`_metrics`). Both read the
-:class:`~msviper_gym.demo.DemoRun` the earlier steps filled in; this module imports nothing from
-:mod:`msviper_gym.demo` at run time (it is the other way round).
+:func:`_readme`); metrics.json holds everything measured (see :func:`metrics_document`). Both
+read the :class:`~msviper_gym.experiments.demo.DemoRun` the earlier steps filled in; this module
+imports nothing from :mod:`msviper_gym.experiments.demo` (it is the other way round).
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from msviper_gym.demo import DemoRun, PolicyEntry
+    from msviper_gym.experiments.demo import DemoRun, PolicyEntry
 
-__all__ = ["LABELS", "write_report"]
+__all__ = ["LABELS", "metrics_document", "write_report"]
 
 
 #: Display names of the policies the demo makes.
@@ -126,7 +126,7 @@ def write_report(run: DemoRun) -> None:
     files["report"] = "README.md"
     run.files = files
     run.wall_time = time.perf_counter() - run.started
-    report.write_json(out / "metrics.json", _metrics(run))
+    report.write_json(out / "metrics.json", metrics_document(run))
     report.write_text(out / "README.md", _readme(run))
 
 
@@ -193,7 +193,7 @@ def _history_rows(history: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return [{k: v for k, v in row.items() if k != "eval_trials"} for row in history]
 
 
-def _metrics(run: DemoRun) -> dict[str, Any]:
+def metrics_document(run: DemoRun) -> dict[str, Any]:
     """Everything measured, in one JSON document."""
     policies = {}
     for name, entry in run.policies.items():
@@ -505,7 +505,8 @@ def _fix_section(run: DemoRun) -> list[str]:
         f"The freezing detector (Algorithm 2, from the leaves' boxes and the feature layout) found "
         f"{len(fix.findings.items)} leaves of the MSVIPER tree; the modifier (Algorithm 3) turned "
         f"them, editing N+ = {mod.n_plus} of N1 = {mod.n1} nodes (N2 = {mod.n2}), without "
-        f"retraining. Options: `{fix.options}` (why: `FIX_OPTIONS` in `msviper_gym/demo.py` and "
+        f"retraining. Options: `{fix.options}` (why: `FIX_OPTIONS` in "
+        "`msviper_gym/experiments/demo.py` and "
         f"reports/table2). Measured on {c.n_fix_episodes} held-out `{c.fix_scenario}` episodes "
         f"(seeds {fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
         "",

@@ -1,17 +1,13 @@
-"""Writing Table II's report: ``results.json``, ``README.md`` and the trees.
-
-Part of :mod:`msviper_gym.experiments.table2` (which re-exports every name here).
-"""
+"""Writing Table II's report: ``results.json``, ``README.md`` and the trees (through
+:mod:`msviper_gym.report`, like every report)."""
 
 from __future__ import annotations
 
 import contextlib
-import gzip
 import json
-import math
 import os
 import platform
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from datetime import datetime
 from pathlib import Path
@@ -19,53 +15,31 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from msviper_gym.experiments._table2_findings import _analysis, _row_values
-from msviper_gym.experiments._table2_format import _fmt, _ms, _opt_text, _pct, _table
-from msviper_gym.experiments._table2_spec import (
-    DETECTION_SEED_BASE,
-    HELDOUT_SEED_BASE,
-    PAPER_TABLE2,
-    ROWS,
-    SEED_STRIDE,
-    TAIL_STEPS,
+from msviper_gym.experiments.table2.findings import analysis, row_values
+from msviper_gym.experiments.table2.rows import PAPER_TABLE2, ROWS, TAIL_STEPS
+from msviper_gym.experiments.table2.text import options_text, pct
+from msviper_gym.report import fmt, fmt_summary, markdown_table, write_gzip_text, write_json
+from msviper_gym.seeds import (
+    TABLE2_DETECTION,
+    TABLE2_HELDOUT,
+    TABLE2_STRIDE,
     detection_seeds,
     heldout_seeds,
 )
 
 if TYPE_CHECKING:
-    from msviper_gym.experiments.table2 import Table2Result
+    from msviper_gym.experiments.table2.config import Table2Result
+
+__all__ = ["readme_text", "write_report"]
 
 
-# ---------------------------------------------------------------------------- the report
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | set | range):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return None if math.isnan(float(value)) else float(value)
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, Path):
-        return str(value)
-    return value
+def _table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    return markdown_table(headers, rows).rstrip("\n")
 
 
-def _write_gz(path: Path, text: str) -> None:
-    """Write ``text`` gzip-compressed, with a fixed timestamp so reruns give the same bytes."""
-    with open(path, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw,
-                                                mtime=0) as fh:
-        fh.write(text.encode("utf-8"))
-
-
-def _write_report(result: Table2Result, expert_path: Path, expert: Any,
+def write_report(result: Table2Result, expert_path: Path, expert: Any,
                   fixed: Mapping[tuple[str, int], tuple[Any, Any, list[int]]]) -> None:
+    """Write ``results.json``, ``README.md`` and ``trees/`` of ``result`` into its folder."""
     from msviper_gym.tree import export_graphviz
 
     c, out = result.config, result.out
@@ -73,9 +47,9 @@ def _write_report(result: Table2Result, expert_path: Path, expert: Any,
     trees_dir.mkdir(exist_ok=True)
     for (row_name, seed), (original, tree, highlight) in fixed.items():
         stem = f"{row_name}-seed{seed}"
-        _write_gz(trees_dir / f"{stem}-original.json.gz", json.dumps(original.to_dict()))
-        _write_gz(trees_dir / f"{stem}-fixed.json.gz", json.dumps(tree.to_dict()))
-        _write_gz(trees_dir / f"{stem}-fixed.dot.gz",
+        write_gzip_text(trees_dir / f"{stem}-original.json.gz", json.dumps(original.to_dict()))
+        write_gzip_text(trees_dir / f"{stem}-fixed.json.gz", json.dumps(tree.to_dict()))
+        write_gzip_text(trees_dir / f"{stem}-fixed.dot.gz",
                   export_graphviz(tree, highlight=highlight, node_ids=True,
                                   graph_name=stem.replace("-", "_").replace("+", "_")))
     fingerprint = expert.fingerprint() if hasattr(expert, "fingerprint") else None
@@ -106,14 +80,14 @@ def _write_report(result: Table2Result, expert_path: Path, expert: Any,
         "machine": {"python": platform.python_version(), "platform": platform.platform(),
                     "cpus": os.cpu_count()},
     }
-    (out / "results.json").write_text(json.dumps(_jsonable(payload), indent=1) + "\n",
-                                      encoding="utf-8")
-    (out / "README.md").write_text(_readme(result, expert_path, fingerprint, fixed),
+    write_json(out / "results.json", payload, indent=1)
+    (out / "README.md").write_text(readme_text(result, expert_path, fingerprint, fixed),
                                    encoding="utf-8")
 
 
-def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
-            fixed: Mapping[tuple[str, int], Any]) -> str:
+def readme_text(result: Table2Result, expert_path: Path, fingerprint: str | None,
+                fixed: Mapping[tuple[str, int], Any]) -> str:
+    """README.md of ``result``."""
     c = result.config
     agg = result.aggregate
     seeds = ", ".join(map(str, c.seeds))
@@ -136,7 +110,7 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
         lines.append(
             f"- `{r}`: fixed in `{row.scenario}`; tree distilled over E = "
             + " → ".join(f"`{s}`" for s in row.scenarios(result.curriculum))
-            + f", n_s = {row.sample_size:,}"
+            + f", n_s = {c.n_s(row):,}"
             + (" (the curriculum plus the stress stage in which freezing shows)"
                if row.extra_scenarios else " (the curriculum only)") + "."
         )
@@ -152,22 +126,22 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
             labels += [f"{r}:oscillating_episode_rate", f"{r}:mean_abs_delta_omega"]
         for label in labels:
             a = agg[label]
-            kind = "float" if label.endswith("mean_abs_delta_omega") else "pct"
+            kind = "float" if label.endswith("mean_abs_delta_omega") else "percent"
             metric = label.split(":", 1)[1] if ":" in label else \
                 ("freezing_rate" if ROWS[r].behaviour == "freezing" else "oscillation_rate")
             rows.append([
-                f"{r} — {metric}", f"{ROWS[r].sample_size:,}", _ms(a["N1"], "int"),
-                _ms(a["N2"], "int"), _ms(a["N+"], "int"), _ms(a["M1"], kind),
-                _ms(a["M2"], kind), _ms(a["cut"], "pct"), _ms(a["e_O"], digits=4),
-                _ms(a["e_R"], digits=2),
-                f"{_ms(a['success_before'], 'pct')} → {_ms(a['success_after'], 'pct')}",
-                f"{_ms(a['collision_before'], 'pct')} → {_ms(a['collision_after'], 'pct')}",
+                f"{r} — {metric}", f"{c.n_s(ROWS[r]):,}", fmt_summary(a["N1"], "int"),
+                fmt_summary(a["N2"], "int"), fmt_summary(a["N+"], "int"), fmt_summary(a["M1"], kind),
+                fmt_summary(a["M2"], kind), fmt_summary(a["cut"], "percent"), fmt_summary(a["e_O"], digits=4),
+                fmt_summary(a["e_R"], digits=2),
+                f"{fmt_summary(a['success_before'], 'percent')} → {fmt_summary(a['success_after'], 'percent')}",
+                f"{fmt_summary(a['collision_before'], 'percent')} → {fmt_summary(a['collision_after'], 'percent')}",
             ])
     for name, p in PAPER_TABLE2.items():
         rows.append([f"**paper** — {name} %", f"{p['n_s']:,}", p["N1"], p["N2"], p["N+"],
                      f"{100 * p['M1']:.0f}%", f"{100 * p['M2']:.0f}%",
-                     f"{100 * (p['M1'] - p['M2']) / p['M1']:.0f}%", p["e_O"], p["e_R"], "–",
-                     "–"])
+                     f"{100 * (p['M1'] - p['M2']) / p['M1']:.0f}%", p["e_O"], p["e_R"], "n/a",
+                     "n/a"])
     lines.append(_table(headers, rows))
     lines += [
         "",
@@ -203,14 +177,14 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
         for s, e in sorted(result.per_seed[r].items()):
             base = e["detection_baseline"]["fix_scenario"]
             if e.get("fix") is None:
-                opt_rows.append([r, s, "none changes a node", "–", "–", "–"])
+                opt_rows.append([r, s, "none changes a node", "n/a", "n/a", "n/a"])
                 continue
             pick = e["candidates"][e["chosen"]]
             opt_rows.append([
-                r, s, f"`{_opt_text(e['fix']['options'])}`"
+                r, s, f"`{options_text(e['fix']['options'])}`"
                 + (f", n_e = {pick['n_episodes']}" if pick["n_episodes"] else ""),
-                f"{_pct(base[e['target_metric']])} → {_pct(pick['target'])}",
-                f"{_pct(base['success_rate'])} → {_pct(pick['success'])}",
+                f"{pct(base[e['target_metric']])} → {pct(pick['target'])}",
+                f"{pct(base['success_rate'])} → {pct(pick['success'])}",
                 "yes" if e["chosen_kept_success"] else "**no**",
             ])
     lines.append(_table(["row", "seed", "chosen options", "target (detection seeds)",
@@ -227,7 +201,7 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
     for key, label in (("success_rate", "success"), ("collision_rate", "collision"),
                        ("freezing_rate", "freezing"), ("oscillation_rate", "oscillation (steps)"),
                        ("oscillating_episode_rate", "oscillation (episodes)")):
-        body.append(["expert", label, *[_pct(result.expert[s].get(key)) for s in scen]])
+        body.append(["expert", label, *[pct(result.expert[s].get(key)) for s in scen]])
     for r in c.rows:
         per = [e["per_scenario"] for e in result.per_seed[r].values() if e.get("per_scenario")]
         if not per:
@@ -240,7 +214,7 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
             for s in scen:
                 b = np.mean([p[s]["before"][key] for p in per])
                 a = np.mean([p[s]["after"][key] for p in per])
-                cells.append(f"{_pct(b)} → {_pct(a)}")
+                cells.append(f"{pct(b)} → {pct(a)}")
             body.append([f"tree `{r}`", label, *cells])
     lines.append(_table(hdr, body))
     # anatomy
@@ -258,11 +232,11 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
                     a = e["anatomy"][part]
                     an_rows.append([
                         s, part, f"{a['n_frozen']} / {a['n_episodes']}", a["n_dithering"],
-                        _pct(a["stop_share"]), _pct(a["zero_linear_share"]),
-                        _pct(a["flip_share"]), _pct(a["oscillating_share"]),
-                        a.get("n_leaves_in_tails", "–"),
-                        _pct(a.get("share_of_tail_leaves_flagged_by_paper_defaults")),
-                        _pct(a.get("share_of_tail_leaves_flagged_by_chosen")),
+                        pct(a["stop_share"]), pct(a["zero_linear_share"]),
+                        pct(a["flip_share"]), pct(a["oscillating_share"]),
+                        a.get("n_leaves_in_tails", "n/a"),
+                        pct(a.get("share_of_tail_leaves_flagged_by_paper_defaults")),
+                        pct(a.get("share_of_tail_leaves_flagged_by_chosen")),
                     ])
             lines += [f"`{r}`: the frozen held-out episodes in `{ROWS[r].scenario}`, last "
                       f"{TAIL_STEPS} steps (stop leaves in the trees: "
@@ -282,10 +256,10 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
                     continue
                 a = e["anatomy"]
                 an_rows.append([s, a["before"]["oscillating_steps"],
-                                _pct(a["before"]["share_at_nodes"]),
+                                pct(a["before"]["share_at_nodes"]),
                                 a["after"]["oscillating_steps"],
-                                _pct(a["after"]["share_at_nodes"]),
-                                _pct(a["after"]["share_slow_turns"]),
+                                pct(a["after"]["share_at_nodes"]),
+                                pct(a["after"]["share_slow_turns"]),
                                 a["n_slowed_leaves"], a["n_split"]])
             lines += [f"`{r}`: oscillating held-out steps in `{ROWS[r].scenario}`.", ""]
             lines.append(_table(["seed", "steps before", "at flagged leaves", "steps after",
@@ -297,23 +271,23 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
     if ex:
         lines.append("The expert's frozen episodes: " + "; ".join(
             f"`{s}`: {a['n_frozen']} of {a['n_episodes']} frozen, {a['n_dithering']} dithering, "
-            f"stop action {_pct(a['stop_share'])} of their last {TAIL_STEPS} steps"
+            f"stop action {pct(a['stop_share'])} of their last {TAIL_STEPS} steps"
             for s, a in ex.items()) + ".")
     lines += ["", "## Analysis", ""]
-    lines += _analysis(result)
+    lines += analysis(result)
     # per seed
     lines += ["", "## Per seed", ""]
     ps_rows = []
     for r in c.rows:
         for s, e in sorted(result.per_seed[r].items()):
             f = e.get("fix")
-            v = _row_values(e)
+            v = row_values(e)
             ps_rows.append([r, s, e["tree_nodes"], e["tree_depth"], e["best_index"],
-                            f"{e['fit_seconds']:.0f}", "–" if not f else f["N2"],
-                            "–" if not f else f["N+"], _pct(v["M1"]), _pct(v["M2"]),
-                            _fmt(v["e_O"], digits=4), _fmt(v["e_R"], digits=2),
-                            f"{_pct(v['success_before'])} → {_pct(v['success_after'])}",
-                            f"{_pct(v['collision_before'])} → {_pct(v['collision_after'])}"])
+                            f"{e['fit_seconds']:.0f}", "n/a" if not f else f["N2"],
+                            "n/a" if not f else f["N+"], pct(v["M1"]), pct(v["M2"]),
+                            fmt(v["e_O"], digits=4), fmt(v["e_R"], digits=2),
+                            f"{pct(v['success_before'])} → {pct(v['success_after'])}",
+                            f"{pct(v['collision_before'])} → {pct(v['collision_after'])}"])
     lines.append(_table(["row", "seed", "N1", "depth", "selected iteration", "distil (s)", "N2",
                          "N+", "M1", "M2", "e_O", "e_R", "success", "collision"], ps_rows))
     lines += ["", "## Files", "",
@@ -326,8 +300,8 @@ def _readme(result: Table2Result, expert_path: Path, fingerprint: str | None,
               "changed and added nodes drawn with a thick red border "
               "(`zcat file.dot.gz | dot -Tsvg > tree.svg`).", ""]
     lines += ["Seeds: detection episodes of distillation seed s are reset with "
-              f"{DETECTION_SEED_BASE} + {SEED_STRIDE}·s + k, held-out ones with "
-              f"{HELDOUT_SEED_BASE} + {SEED_STRIDE}·s + k; both are checked disjoint from every "
+              f"{TABLE2_DETECTION.start} + {TABLE2_STRIDE}·s + k, held-out ones with "
+              f"{TABLE2_HELDOUT.start} + {TABLE2_STRIDE}·s + k; both are checked disjoint from every "
               "training and selection episode of the distillation. The expert is measured on "
               f"the held-out seeds of seed {c.seeds[0]}.", ""]
     return "\n".join(lines)

@@ -1,8 +1,5 @@
 """Table II's measurements: running a policy, summarising episodes, the fix's efficiency,
-and the anatomy of frozen and oscillating episodes.
-
-Part of :mod:`msviper_gym.experiments.table2` (which re-exports every name here).
-"""
+and the anatomy of frozen and oscillating episodes."""
 
 from __future__ import annotations
 
@@ -11,12 +8,22 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.experiments._table2_spec import METRICS, TAIL_STEPS
+from msviper_gym.experiments.table2.rows import METRICS, TAIL_STEPS
+
+__all__ = [
+    "evaluate_metrics",
+    "fix_efficiency",
+    "freeze_anatomy",
+    "oscillation_coverage",
+    "record_episodes",
+    "slowed_leaves",
+    "summarize_episodes",
+]
 
 
 # ---------------------------------------------------------------------------- running
-def _record(policy: Any, env_id: str, scenario: str, seeds: Sequence[int],
-            record_obs: bool) -> list[Any]:
+def record_episodes(policy: Any, env_id: str, scenario: str, seeds: Sequence[int],
+                    record_obs: bool) -> list[Any]:
     """Run ``policy`` once per seed (the evaluation's engine and step cap) and keep episodes."""
     from msviper_gym.rollouts import RolloutEngine, as_actor, as_env_factory, env_horizon
 
@@ -31,21 +38,24 @@ def _record(policy: Any, env_id: str, scenario: str, seeds: Sequence[int],
                           env_seed=int(seeds[0]), record_obs=record_obs)
 
 
-def _summary(episodes: Sequence[Any], table: Any) -> dict[str, Any]:
+def summarize_episodes(episodes: Sequence[Any], table: Any) -> dict[str, Any]:
+    """The :data:`METRICS` of ``episodes`` (run with the action ``table``)."""
     from msviper_gym.evaluation import episode_metrics, summarize
 
     s = summarize([episode_metrics(ep, table.fractions[:, 1]) for ep in episodes])
     return {k: s.get(k) for k in METRICS}
 
 
-def _evaluate(policy: Any, env_id: str, scenario: str, seeds: range) -> dict[str, Any]:
+def evaluate_metrics(policy: Any, env_id: str, scenario: str, seeds: range) -> dict[str, Any]:
+    """The :data:`METRICS` of ``policy`` on ``scenario``, one episode per seed of ``seeds``."""
     from msviper_gym.evaluation import evaluate
 
     s = evaluate(policy, env_id, scenario, len(seeds), seeds.start).summary
     return {k: s.get(k) for k in METRICS}
 
 
-def _efficiency(m1: float | None, m2: float | None, n_plus: int, n1: int) -> dict[str, Any]:
+def fix_efficiency(m1: float | None, m2: float | None, n_plus: int, n1: int) -> dict[str, Any]:
+    """M1, M2, the cut (M1 - M2) / M1, e_O and e_R of a fix (with a note where undefined)."""
     from msviper_gym.metrics import MetricError, efficiency
 
     try:
@@ -56,7 +66,7 @@ def _efficiency(m1: float | None, m2: float | None, n_plus: int, n1: int) -> dic
     return {"M1": m1, "M2": m2, "cut": cut, "e_O": e_o, "e_R": e_r, "note": None}
 
 
-def _slowed_leaves(modification: Any) -> set[int]:
+def slowed_leaves(modification: Any) -> set[int]:
     """The leaves an oscillation fix gave the slower action (from the modifier's notes)."""
     out: set[int] = set()
     for key, note in modification.notes.items():

@@ -1,0 +1,622 @@
+"""The main job: distil an expert with SSVIPER and MSVIPER, test, report.
+
+::
+
+    msviper demo                                  # the shipped Indoor expert, default budget
+    msviper demo --expert ppo.zip --out reports/mine --seed 3
+    msviper demo --quick                          # a tiny budget (seconds), for tests
+
+>>> from msviper_gym.experiments.demo import DemoConfig, run_demo
+>>> run = run_demo(DemoConfig(expert="ppo.zip", out="reports/a"))      # doctest: +SKIP
+>>> run.out / "README.md", run.summary("msviper")["reward_per_timestep"]  # doctest: +SKIP
+
+The pipeline
+------------
+:data:`PIPELINE` is the whole job, top to bottom. Each entry is a named step, a function of the
+:class:`DemoRun` (every setting, in ``run.config``, plus everything the steps made so far)::
+
+    load expert          the expert .zip (default: the shipped Indoor expert), its manifest
+    distil SSVIPER       N iterations on the final curriculum stage only
+    distil MSVIPER       N iterations on every curriculum stage in order (Algorithm 1)
+    detect and fix       the freezing detector and modifier on the MSVIPER tree, measured
+                         before/after in the ``blockade`` stage, drawn on the same seed
+    evaluate             every policy in run.policies on held-out seeds, every test stage
+    render trajectories  every policy in run.policies on the same test seed, final stage
+    write report         README.md, metrics.json, episodes.json, plots/, trajectories/, trees/
+
+The steps after the distillations work on whatever ``run.policies`` holds: ``detect and fix``
+edits a copy of ``run.policies["msviper"].tree`` and adds the result to ``run.policies``, so the
+edited tree is then tested, drawn and reported like the others.
+
+Seeds (all from ``--seed``, all written to the report)
+------------------------------------------------------
+* ``seed`` is the distillation seed of both SSVIPER and MSVIPER. The distiller derives every
+  random number from it: training episodes are reset with seeds below 2**30 (+ M), the candidate
+  trees' selection trials (n_cv) with seeds from 2**31.
+* Test episode ``k`` of every stage is reset with ``test_seed + k``, where
+  ``test_seed = 3 * 2**29 + 1000 * seed`` (:func:`msviper_gym.seeds.test_seeds`): between the
+  two ranges above, so no test episode is one the trees were trained or selected on. The run
+  checks this against the seeds the distillers actually used and stops if any is shared.
+* The fix step detects on seed ``test_seed + 500`` and measures on the next ``n_fix_episodes``
+  (:func:`msviper_gym.seeds.fix_seeds`).
+* The trajectory images show test episode 0 of the final stage (seed ``test_seed``) for every
+  policy: the same world, the same start.
+
+Budget
+------
+:data:`DEFAULT_BUDGET` keeps the whole command within about five minutes on a 2-core machine
+(see its comment for the measurement); :data:`QUICK_BUDGET` runs in seconds and exists for tests.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+from msviper_gym import seeds as seed_ranges
+
+# the report step (README.md, metrics.json ...) and the policies' display names live there
+from msviper_gym.experiments.demo_report import LABELS, metrics_document, write_report
+from msviper_gym.experiments.spec import EpisodeCaps, RunSpecError, positive_int, setting
+from msviper_gym.seeds import FIX_OFFSET, SeedRangeError, fix_seeds, test_seeds, used_seeds
+
+__all__ = [
+    "DEFAULT_BUDGET",
+    "PIPELINE",
+    "QUICK_BUDGET",
+    "TEST_SEED_BASE",
+    "DemoConfig",
+    "DemoError",
+    "DemoRun",
+    "PolicyEntry",
+    "Step",
+    "prepare",
+    "run_demo",
+]
+
+#: Budget of ``msviper demo``: Algorithm 1 at the paper's settings (N = 10 iterations per stage,
+#: M = 10 trajectories per iteration, n_s = 30,000 samples per tree, n_cv = 20 selection trials
+#: per candidate) and 50 test episodes per stage and policy. Measured on the 2-core development
+#: machine with other jobs running beside it: ``msviper demo`` with no arguments (the shipped
+#: Indoor expert) took 80 s wall clock and 0.7 GB peak memory; a 3M-step checkpoint of the same
+#: training, 78-87 s. The report's "Run" section gives each step's time.
+DEFAULT_BUDGET: dict[str, Any] = {
+    "n_iter": 10,
+    "n_trajectories": 10,
+    "sample_size": 30_000,
+    "n_eval_episodes": 20,
+    "n_test_episodes": 50,
+}
+
+#: Budget of ``msviper demo --quick``: one iteration per stage, tiny episodes.
+QUICK_BUDGET: dict[str, Any] = {
+    "n_iter": 1,
+    "n_trajectories": 2,
+    "sample_size": 400,
+    "n_eval_episodes": 2,
+    "n_test_episodes": 2,
+    "n_fix_episodes": 2,
+    "trajectory_length": 60,
+    "max_steps": 60,
+    "render_size": 240,
+}
+
+#: Test episodes are reset with seeds from here (see the module docstring).
+TEST_SEED_BASE = seed_ranges.TEST.start
+TEST_STAGES = ("all", "final")
+
+#: The freezing fix of the demo (detector and modifier options). Table II (reports/table2)
+#: found that our trees freeze by dithering between left and right turns on the spot rather
+#: than by stopping, so every zero-linear action counts as stopping, a cell counts as moving only
+#: when its box forbids a constant history (``rule="forced"``), and the replacement turns also
+#: move forward (slow+right 11, slow+left 12) — a pure rotation cannot break a rotation dither.
+FIX_OPTIONS: dict[str, Any] = {
+    "stop_actions": [1, 3, 5, 7, 8],
+    "rule": "forced",
+    "right_action": 11,
+    "left_action": 12,
+}
+
+
+class DemoError(RunSpecError):
+    """Settings the demo cannot run with (no expert file, an unusable output folder ...)."""
+
+
+def _one_seed(text: str) -> tuple[int, ...]:
+    from msviper_gym.experiments.spec import non_negative_int
+
+    return (non_negative_int(text),)
+
+
+# ---------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class DemoConfig(EpisodeCaps):
+    """Every setting of a demo run (written to the report as is): the
+    :class:`~msviper_gym.experiments.spec.RunSpec` fields (env, expert, curriculum E, the one
+    seed, N, M, n_s, n_cv, test episodes per stage, report folder), l_t and the step cap
+    (:class:`~msviper_gym.experiments.spec.EpisodeCaps`), and
+
+    Parameters
+    ----------
+    seeds:
+        One seed: everything derives from it (see the module docstring).
+    test_stages:
+        ``"all"``: test on every stage of E; ``"final"``: on the final stage only.
+    render_size:
+        Side in pixels of the rendered frames behind the trajectory images.
+    fix_scenario, n_fix_episodes:
+        Stage in which the MSVIPER tree's freezing is fixed and measured (``None``: no fix
+        step), and the held-out episodes measured there before and after.
+    quick:
+        Whether this is the ``--quick`` budget (recorded in the report).
+    """
+
+    error: ClassVar[type[RunSpecError]] = DemoError
+
+    seeds: tuple[int, ...] = setting((0,), "the one seed of the run (default 0)",
+                                     check="seeds", parse=_one_seed, flag="--seed", metavar="S")
+    n_test_episodes: int = setting(
+        DEFAULT_BUDGET["n_test_episodes"],
+        "held-out test episodes per stage and policy (default 50)",
+        check="positive_int", parse=positive_int, flag="--test-episodes", metavar="T")
+    test_stages: str = setting("all", "the stages tested: every stage of E, or the final one",
+                               check="one_of", choices=TEST_STAGES)
+    render_size: int = setting(480, "side in pixels of the trajectory frames (default 480)",
+                               check="positive_int", parse=positive_int, metavar="PX")
+    fix_scenario: str | None = setting(
+        "blockade", "the stage in which the MSVIPER tree's freezing is fixed (default blockade)",
+        check="text_or_none", metavar="NAME")
+    n_fix_episodes: int = setting(
+        100, "held-out episodes before and after the fix (default 100)",
+        check="positive_int", parse=positive_int, metavar="F")
+    quick: bool = setting(False, "a tiny budget (seconds): checks the pipeline", check="bool")
+
+    @classmethod
+    def quick_budget(cls, **settings: Any) -> DemoConfig:
+        """The ``--quick`` configuration (:data:`QUICK_BUDGET`), updated by ``settings``."""
+        return cls(**{**QUICK_BUDGET, "quick": True, **settings})
+
+    @classmethod
+    def from_settings(cls, **settings: Any) -> DemoConfig:
+        """:meth:`quick_budget` when ``settings`` ask for ``quick``, else the defaults."""
+        return cls.quick_budget(**settings) if settings.get("quick") else cls(**settings)
+
+    @property
+    def seed(self) -> int:
+        """The run's one seed."""
+        return self.seeds[0]
+
+    @property
+    def test_seed(self) -> int:
+        """Seed of test episode 0 (episode ``k``: ``test_seed + k``)."""
+        return test_seeds(self.seed, 1)[0]
+
+    def check(self) -> None:
+        """The demo runs one seed, and its test and fix episodes fit the seed's block."""
+        if len(self.seeds) != 1:
+            raise DemoError(f"the demo runs one seed (--seed S), got seeds={list(self.seeds)}")
+        if self.n_test_episodes > FIX_OFFSET:
+            raise DemoError(
+                f"n_test_episodes must be at most {FIX_OFFSET} (the fix episodes follow them in "
+                f"the seed's block), got {self.n_test_episodes}"
+            )
+        try:
+            test_seeds(self.seed, self.n_test_episodes)
+            fix_seeds(self.seed, self.n_fix_episodes)
+        except SeedRangeError as exc:
+            raise DemoError(str(exc)) from None
+
+
+# ---------------------------------------------------------------------------- run state
+@dataclass
+class PolicyEntry:
+    """A policy of the run: what acts (``policy``), its tree if it is one, and where it came
+    from."""
+
+    name: str
+    label: str
+    policy: Any
+    tree: Any = None
+    source: str = ""
+
+
+@dataclass
+class DemoRun:
+    """The settings and everything the steps have made so far."""
+
+    config: DemoConfig
+    out: Path
+    expert_path: Path
+    command: str = ""
+    verbose: bool = True
+    scenarios: list[str] = field(default_factory=list)
+    expert: Any = None
+    expert_info: dict[str, Any] = field(default_factory=dict)
+    distillers: dict[str, Any] = field(default_factory=dict)
+    policies: dict[str, PolicyEntry] = field(default_factory=dict)
+    evaluations: dict[str, dict[str, Any]] = field(default_factory=dict)
+    trajectories: dict[str, Any] = field(default_factory=dict)
+    fix: Any = None
+    fix_trajectories: dict[str, Any] = field(default_factory=dict)
+    seeds: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, str] = field(default_factory=dict)
+    step_times: dict[str, float] = field(default_factory=dict)
+    started: float = field(default_factory=time.perf_counter)
+    wall_time: float | None = None
+    console: Any = None
+
+    @property
+    def final_stage(self) -> str:
+        """The last stage of the curriculum (SSVIPER's scenario, the main test stage)."""
+        return self.scenarios[-1]
+
+    @property
+    def test_stages(self) -> list[str]:
+        """The stages every policy is tested on (final stage last)."""
+        return list(self.scenarios) if self.config.test_stages == "all" else [self.final_stage]
+
+    def summary(self, policy: str, stage: str | None = None) -> dict[str, Any]:
+        """Test summary of ``policy`` on ``stage`` (default: the final stage)."""
+        return self.evaluations[policy][stage or self.final_stage].summary
+
+    def log(self, message: str) -> None:
+        """Print a line (when verbose)."""
+        if self.verbose and self.console is not None:
+            self.console.print(message)
+
+
+# ---------------------------------------------------------------------------- the steps
+def load_expert(run: DemoRun) -> None:
+    """Load the expert and note what it is: file, checksum, algorithm, manifest."""
+    from msviper_gym.experts import load_expert as load
+
+    if run.expert is None:
+        run.expert = load(run.expert_path)
+    digest = None
+    if run.expert_path.is_file():
+        digest = hashlib.sha256(run.expert_path.read_bytes()).hexdigest()
+    manifest_path = run.expert_path.with_name("manifest.json")
+    manifest = None
+    if manifest_path.is_file():
+        try:
+            manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            manifest = {"error": f"unreadable manifest: {exc}"}
+    run.expert_info = {
+        "path": str(run.expert_path),
+        "sha256": digest,
+        "fingerprint": run.expert.fingerprint(),
+        "manifest": manifest,
+    }
+    run.policies["expert"] = PolicyEntry(
+        "expert", LABELS["expert"], run.expert, source=f"{run.expert_path.name} ({run.expert.name})"
+    )
+    run.log(
+        f"expert: {run.expert_path} ({run.expert.fingerprint()}); "
+        f"stages: {' → '.join(run.scenarios)}"
+    )
+
+
+def _distil(run: DemoRun, preset: str) -> None:
+    """Distil the expert with ``preset`` at the run's budget and add the tree to the policies."""
+    from msviper_gym.distill import make_distiller
+
+    c = run.config
+    distiller = make_distiller(
+        preset,
+        scenarios=list(run.scenarios),
+        n_iter=c.n_iter,
+        n_trajectories=c.n_trajectories,
+        sample_size=c.sample_size,
+        n_eval_episodes=c.n_eval_episodes,
+        trajectory_length=c.trajectory_length,
+        eval_max_steps=c.max_steps,
+        seed=c.seed,
+        verbose=1 if run.verbose else 0,
+    )
+    distiller.fit(run.expert, env_id=c.env_id)
+    best = distiller.history_[distiller.best_index_]
+    run.distillers[preset] = distiller
+    run.policies[preset] = PolicyEntry(
+        preset,
+        LABELS[preset],
+        distiller.policy_,
+        tree=distiller.tree_,
+        source=(
+            f"iteration {distiller.best_index_ + 1} of {len(distiller.history_)} "
+            f"({best['scenario']}, {best['samples']} samples in D), best of "
+            f"{len(distiller.history_)} candidates by {c.n_eval_episodes} selection trials"
+        ),
+    )
+    run.log(
+        f"{LABELS[preset]}: selected iteration {distiller.best_index_ + 1}: "
+        f"{best['nodes']} nodes, depth {best['depth']}"
+    )
+
+
+def distil_ssviper(run: DemoRun) -> None:
+    """SSVIPER: Algorithm 1 on the final stage only (N iterations)."""
+    _distil(run, "ssviper")
+
+
+def distil_msviper(run: DemoRun) -> None:
+    """MSVIPER: Algorithm 1 on every stage in curriculum order (N iterations each)."""
+    _distil(run, "msviper")
+
+
+def detect_and_fix(run: DemoRun) -> None:
+    """Find the MSVIPER tree's freezing leaves (Algorithm 2, from boxes and the feature layout),
+    turn them (Algorithm 3, with :data:`FIX_OPTIONS`), measure freezing, success and collision
+    before and after on held-out episodes of ``fix_scenario``, and draw one episode of each tree
+    there: the first held-out episode in which the original tree froze, if any did."""
+    from msviper_gym.fixes import fix_tree
+    from msviper_gym.policy import TreePolicy
+    from msviper_gym.report import record_trajectory
+
+    c = run.config
+    if c.fix_scenario is None:
+        return
+    base = run.policies["msviper"]
+    start = fix_seeds(c.seed, c.n_fix_episodes).start
+    report = fix_tree(
+        base.tree,
+        "freezing",
+        make_env=c.env_id,
+        scenario=c.fix_scenario,
+        n_episodes=1,  # the freezing detector reads the tree alone; no detection episodes run
+        seed=start,
+        eval_episodes=c.n_fix_episodes,
+        eval_seed=start + 1,
+        options=FIX_OPTIONS,
+    )
+    run.fix = report
+    mod = report.modification
+    run.seeds["fix_seeds"] = [start + 1, start + c.n_fix_episodes]
+    if mod.n_plus:
+        run.policies["msviper_fixed"] = PolicyEntry(
+            "msviper_fixed",
+            LABELS["msviper_fixed"],
+            TreePolicy.from_tree(report.tree, base.policy),
+            tree=report.tree,
+            source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the freezing fix",
+        )
+    # the episode to draw: the first held-out one in which the original tree froze (one more
+    # pass over the fix seeds: fix_tree reports summaries, not which episode froze)
+    from msviper_gym.evaluation import evaluate
+
+    episodes = evaluate(
+        base.tree, c.env_id, c.fix_scenario, c.n_fix_episodes, start + 1, max_steps=c.max_steps
+    ).episodes
+    frozen = [e["seed"] for e in episodes if e["freezing"]]
+    seed = frozen[0] if frozen else start + 1
+    run.seeds["fix_trajectory_seed"] = seed
+    policies = {"before": base.policy}
+    if mod.n_plus:
+        policies["after"] = run.policies["msviper_fixed"].policy
+    for key, policy in policies.items():
+        run.fix_trajectories[key] = record_trajectory(
+            policy,
+            c.env_id,
+            c.fix_scenario,
+            seed,
+            name=f"MSVIPER {key} the fix",
+            max_steps=c.max_steps,
+            render_size=c.render_size,
+        )
+    before, after = report.before or {}, report.after or {}
+    run.log(
+        f"freezing fix in {c.fix_scenario}: {len(report.findings.items)} leaves found, N+ "
+        f"{mod.n_plus} of {mod.n1}; freezing {_pct(before.get('freezing_rate'))} → "
+        f"{_pct(after.get('freezing_rate'))}, success {_pct(before.get('success_rate'))} → "
+        f"{_pct(after.get('success_rate'))}"
+    )
+
+
+def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _: None) -> None:
+    """Test every policy on every test stage with the held-out seeds (after checking that no
+    training or selection episode of the distillers used one of them)."""
+    from msviper_gym.evaluation import evaluate
+    from msviper_gym.rollouts import RolloutEngine
+
+    c = run.config
+    test = test_seeds(c.seed, c.n_test_episodes)
+    train, select = used_seeds(run.distillers)
+    shared = (set(test) & train) | (set(test) & select)
+    if shared:
+        raise DemoError(f"test seeds {sorted(shared)[:5]} were used in distillation; change --seed")
+    run.seeds.update(
+        distillation_seed=c.seed,
+        test_seeds=[test.start, test.stop - 1],
+        trajectory_seed=c.test_seed,
+        training_seeds_used=len(train),
+        selection_seeds_used=len(select),
+        training_seed_range=[min(train), max(train)] if train else None,
+        selection_seed_range=[min(select), max(select)] if select else None,
+        test_disjoint_from_training_and_selection=True,
+    )
+    parts = len(run.policies) * len(run.test_stages)
+    with RolloutEngine("inprocess") as engine:
+        for name, entry in run.policies.items():
+            run.evaluations[name] = {}
+            for stage in run.test_stages:
+                run.evaluations[name][stage] = evaluate(
+                    entry.policy,
+                    c.env_id,
+                    stage,
+                    c.n_test_episodes,
+                    c.test_seed,
+                    max_steps=c.max_steps,
+                    engine=engine,
+                )
+                advance(1.0 / parts)
+    for name in run.policies:
+        s = run.summary(name)
+        run.log(
+            f"{run.policies[name].label} on {run.final_stage}: reward/ts "
+            f"{s['reward_per_timestep']:.3f}, success {_pct(s['success_rate'])}, "
+            f"collision {_pct(s['collision_rate'])}"
+        )
+
+
+def record_trajectories(run: DemoRun, advance: Callable[[float], None] = lambda _: None) -> None:
+    """Run every policy once on the trajectory seed of the final stage and keep the path."""
+    from msviper_gym.report import record_trajectory
+
+    c = run.config
+    for name, entry in run.policies.items():
+        run.trajectories[name] = record_trajectory(
+            entry.policy,
+            c.env_id,
+            run.final_stage,
+            c.test_seed,
+            name=entry.label,
+            max_steps=c.max_steps,
+            render_size=c.render_size,
+        )
+        advance(1.0 / len(run.policies))
+
+
+@dataclass(frozen=True)
+class Step:
+    """One named step of the pipeline: ``run(demo_run)`` does it. ``cost(config, n_stages)``
+    estimates its share of the work (in test-episode equivalents) for the progress bar's ETA. A
+    step with ``reports_progress`` is called as ``run(demo_run, advance)`` and calls
+    ``advance(fraction)`` as it goes (fractions of its own work, summing to 1)."""
+
+    name: str
+    run: Callable[..., None]
+    cost: Callable[[DemoConfig, int], float]
+    reports_progress: bool = False
+
+
+# Work estimates for the ETA, in test-episode equivalents (one expert test episode took about
+# 0.05 s in the measurement of DEFAULT_BUDGET; a distillation iteration about 15 of them).
+def _distil_cost(final_only: bool) -> Callable[[DemoConfig, int], float]:
+    def cost(c: DemoConfig, n_stages: int) -> float:
+        iterations = c.n_iter * (1 if final_only else n_stages)
+        return iterations * (0.4 * (c.n_trajectories + c.n_eval_episodes) + c.sample_size / 5000)
+
+    return cost
+
+
+def _evaluate_cost(c: DemoConfig, n_stages: int) -> float:
+    return 3 * c.n_test_episodes * (n_stages if c.test_stages == "all" else 1)
+
+
+#: The demo, in order (see the module docstring). A new step is one more line here.
+PIPELINE: tuple[Step, ...] = (
+    Step("load expert", load_expert, lambda c, n: 50.0),
+    Step("distil SSVIPER", distil_ssviper, _distil_cost(final_only=True)),
+    Step("distil MSVIPER", distil_msviper, _distil_cost(final_only=False)),
+    Step("detect and fix", detect_and_fix, lambda c, n: 2.0 * c.n_fix_episodes),
+    Step("evaluate", evaluate_policies, _evaluate_cost, reports_progress=True),
+    Step("render trajectories", record_trajectories, lambda c, n: 10.0, reports_progress=True),
+    Step("write report", write_report, lambda c, n: 40.0),
+)
+
+
+# ---------------------------------------------------------------------------- running
+def prepare(
+    config: DemoConfig, *, expert: Any = None, command: str = "", verbose: bool = True
+) -> DemoRun:
+    """Check the settings, the expert file and the output folder before any work, resolve the
+    curriculum and create the folder. ``expert`` (an Expert, SB3 model or callable) replaces
+    loading ``config.expert``."""
+    from msviper_gym.experiments.curriculum import resolve_curriculum
+    from msviper_gym.experiments.expert import resolve_expert_path
+    from msviper_gym.report import prepare_output_dir
+
+    config.validate()
+    expert_path = resolve_expert_path(config.expert, expert, error=DemoError)
+    scenarios = resolve_curriculum(config.env_id, config.curriculum, error=DemoError)
+    out = prepare_output_dir(config.out, prefix="demo")
+    run = DemoRun(config=config, out=out, expert_path=expert_path, command=command, verbose=verbose)
+    run.scenarios = scenarios
+    if expert is not None:
+        from msviper_gym.experts import as_expert
+
+        run.expert = as_expert(expert)
+    return run
+
+
+def run_demo(
+    config: DemoConfig | None = None,
+    *,
+    expert: Any = None,
+    command: str = "",
+    verbose: bool = True,
+    pipeline: Sequence[Step] = PIPELINE,
+) -> DemoRun:
+    """Run ``pipeline`` (default :data:`PIPELINE`) with ``config`` and return the run; the
+    report is in ``run.out``. ``verbose`` shows a progress bar with an ETA and a line per step.
+    """
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    run = prepare(config or DemoConfig(), expert=expert, command=command, verbose=verbose)
+    console = Console()
+    run.console = console
+    c = run.config
+    n_stages = len(run.scenarios)
+    columns = (
+        TextColumn("[bold]demo[/bold] {task.description}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TextColumn("elapsed"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    run.log(
+        f"demo of {c.env_id}: N={c.n_iter} M={c.n_trajectories} n_s={c.sample_size} "
+        f"n_cv={c.n_eval_episodes}, {c.n_test_episodes} test episodes per stage "
+        f"({c.test_stages} stages), seed {c.seed} (test seeds from {c.test_seed}); "
+        f"report: {run.out}"
+    )
+    with Progress(*columns, console=console, disable=not verbose, transient=False) as progress:
+        task = progress.add_task("", total=sum(s.cost(c, n_stages) for s in pipeline))
+        for k, step in enumerate(pipeline):
+            cost = step.cost(c, n_stages)
+            progress.update(task, description=f"[{k + 1}/{len(pipeline)}] {step.name}")
+            run.log(f"[bold]── {k + 1}/{len(pipeline)} {step.name}[/bold]")
+            start_done = progress.tasks[0].completed
+            t0 = time.perf_counter()
+            if step.reports_progress:
+                step.run(run, lambda fraction, w=cost: progress.advance(task, fraction * w))
+            else:
+                step.run(run)
+            run.step_times[step.name] = time.perf_counter() - t0
+            progress.update(task, completed=start_done + cost)
+    run.wall_time = time.perf_counter() - run.started
+    # the report's timings include everything but its own writing; rewrite metrics with the end
+    from msviper_gym.report import write_json
+
+    if (run.out / "metrics.json").is_file():
+        write_json(run.out / "metrics.json", metrics_document(run))
+    if verbose:
+        console.print(f"demo finished in {_duration(run.wall_time)}; the report is")
+        console.print(str(run.out / "README.md"), soft_wrap=True, highlight=False, markup=False)
+    return run
+
+
+# ---------------------------------------------------------------------------- helpers
+def _pct(value: float | None) -> str:
+    from msviper_gym.report import fmt
+
+    return fmt(value, "percent")
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"

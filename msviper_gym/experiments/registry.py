@@ -1,0 +1,109 @@
+"""The one registry of experiments: what ``msviper experiment NAME`` (and ``msviper demo``)
+iterate.
+
+Each :class:`Experiment` names the module that implements it, its config class (a
+:class:`~msviper_gym.experiments.spec.RunSpec`, whose fields give the command-line options)
+and its run function (``run(config, *, command, verbose)`` returning a result with ``out``, the
+report folder). The modules load on first use, so listing the experiments imports none of them.
+A new experiment is one more entry in :data:`EXPERIMENTS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from msviper_gym.experiments.spec import RunSpec, add_arguments, command_line, from_arguments
+
+__all__ = ["EXPERIMENTS", "Experiment", "get_experiment"]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment: ``name``, where it lives, and its one-line and long descriptions."""
+
+    name: str
+    module: str
+    config: str
+    run: str
+    help: str
+    description: str
+
+    def config_class(self) -> type[RunSpec]:
+        """The experiment's config class (imports its module)."""
+        return getattr(importlib.import_module(self.module), self.config)
+
+    def runner(self) -> Callable[..., Any]:
+        """The experiment's run function (imports its module)."""
+        return getattr(importlib.import_module(self.module), self.run)
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """The experiment's options (one per config field) and ``--quiet``."""
+        add_arguments(parser, self.config_class())
+        parser.add_argument(
+            "--quiet", action="store_true", help="no progress display; print only the report's path"
+        )
+
+    def config_from(self, args: argparse.Namespace) -> RunSpec:
+        """The config the parsed ``args`` give (the config's defaults for the rest)."""
+        return from_arguments(self.config_class(), args)
+
+    def run_from(self, args: argparse.Namespace, words: list[str]) -> Any:
+        """Validate the config of ``args``, run the experiment and return its result; the report
+        records ``words`` (the command) and every option explicit."""
+        config = self.config_from(args)
+        config.validate()
+        command = command_line(words, config)
+        return self.runner()(config, command=command, verbose=not args.quiet)
+
+
+#: Every experiment, by name.
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in (
+        Experiment(
+            "demo",
+            "msviper_gym.experiments.demo",
+            "DemoConfig",
+            "run_demo",
+            "distil the shipped expert with SSVIPER and MSVIPER, test, write a report",
+            "The whole pipeline on one expert: SSVIPER and MSVIPER distillation at a modest "
+            "budget (about five minutes on two cores), tests on held-out seeds, the freezing "
+            "fix, and a report directory with tables, plots, trajectory images and the trees.",
+        ),
+        Experiment(
+            "table1",
+            "msviper_gym.experiments.table1",
+            "Table1Config",
+            "run_table1",
+            "Table I: expert vs SSVIPER vs MSVIPER vs BC over several seeds",
+            "Table I over several seeds: reward/ts (test), nodes, depth and episode time as "
+            "mean ± std beside the paper's numbers, and tree size against total samples. "
+            "The defaults are the paper's settings (N=10, M=10, n_s=30,000, n_cv=20).",
+        ),
+        Experiment(
+            "table2",
+            "msviper_gym.experiments.table2",
+            "Table2Config",
+            "run_table2",
+            "Table II: freezing and oscillation fixed in distilled trees, before/after",
+            "Table II on trees MSVIPER distils from the expert: freezing (blockade) and "
+            "oscillation (doorway) before and after the fix on held-out seeds, with n_s, "
+            "N1, N2, N+, e_O, e_R and success/collision.",
+        ),
+    )
+}
+
+
+def get_experiment(name: str) -> Experiment:
+    """The experiment called ``name``; an unknown name is a one-line error with the nearest
+    valid one."""
+    from msviper_gym.errors import unknown_name_message
+    from msviper_gym.experiments.spec import RunSpecError
+
+    if name not in EXPERIMENTS:
+        raise RunSpecError(unknown_name_message("experiment", name, EXPERIMENTS))
+    return EXPERIMENTS[name]
