@@ -24,6 +24,7 @@ _COMMANDS: dict[str, str] = {
     "distill": "msviper_gym.cli.distill",
     "train": "msviper_gym.cli.train",
     "fix": "msviper_gym.cli.fix",
+    "verify": "msviper_gym.cli.verify",
     "demo": "msviper_gym.cli.experiment",
     "experiment": "msviper_gym.cli.experiment",
 }
