@@ -66,6 +66,7 @@ __all__ = [
     "as_expert",
     "load_expert",
     "load_policy",
+    "space_summary",
 ]
 
 #: SB3 algorithms :func:`load_expert` knows, in the order it tries them.
@@ -300,28 +301,42 @@ class Expert:
         """
         if not isinstance(action_space, spaces.Discrete):
             raise SpaceMismatchError(
-                f"the env's action space is {action_space}; distillation into a decision tree "
-                "needs a Discrete action space"
+                f"the env's action space is {space_summary(action_space)}; distillation into a "
+                "decision tree needs a Discrete action space"
             )
         if not isinstance(observation_space, spaces.Box):
             raise SpaceMismatchError(
-                f"the env's observation space is {observation_space}; decision trees need a Box "
-                "observation (flatten dict observations with a wrapper first)"
+                f"the env's observation space is {space_summary(observation_space)}; decision "
+                "trees need a Box observation (flatten dict observations with a wrapper first)"
             )
         mine_obs, mine_act = self.observation_space, self.action_space
         if mine_obs is not None and getattr(mine_obs, "shape", None) != observation_space.shape:
             raise SpaceMismatchError(
-                f"{self.name} expects observation space {mine_obs}, but the env's is "
-                f"{observation_space}; was the expert trained on this env (and with the same "
-                "wrappers)?"
+                f"{self.name} expects observations {space_summary(mine_obs)}, but the env's are "
+                f"{space_summary(observation_space)}; was the expert trained on this env (and "
+                "with the same wrappers)?"
             )
         if mine_act is not None and (
             not isinstance(mine_act, spaces.Discrete) or int(mine_act.n) != int(action_space.n)
         ):
             raise SpaceMismatchError(
-                f"{self.name} expects action space {mine_act}, but the env's is {action_space}; "
-                "was the expert trained with the same action set?"
+                f"{self.name} expects actions {space_summary(mine_act)}, but the env's are "
+                f"{space_summary(action_space)}; was the expert trained with the same action set?"
             )
+
+
+def space_summary(space: Any) -> str:
+    """A space in a few words for error messages: its kind, shape and dtype, not its bounds
+    (a Box's bounds printed in full run to thousands of characters)."""
+    if isinstance(space, spaces.Discrete):
+        start = f", start={int(space.start)}" if int(space.start) != 0 else ""
+        return f"Discrete({int(space.n)}{start})"
+    if isinstance(space, spaces.Box):
+        return f"Box(shape={space.shape}, dtype={space.dtype})"
+    if isinstance(space, spaces.Space):
+        shape = getattr(space, "shape", None)
+        return f"{type(space).__name__}" + (f"(shape={shape})" if shape else "")
+    return short_repr(space, 80)
 
 
 def _as_batch(obs: ArrayLike, observation_space: spaces.Space[Any] | None) -> NDArray[Any]:
@@ -449,8 +464,8 @@ class SB3Expert(Expert):
             )
         if not isinstance(self.action_space, spaces.Discrete):
             raise ExpertError(
-                f"{algo} expert has action space {self.action_space}; decision-tree distillation "
-                "needs a Discrete action space"
+                f"{algo} expert has action space {space_summary(self.action_space)}; "
+                "decision-tree distillation needs a Discrete action space"
             )
 
     def _scores(self, obs: ArrayLike) -> NDArray[np.float64]:
@@ -757,7 +772,7 @@ def _safe_load_policy(
         if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != act_space.n:
             raise SpaceMismatchError(
                 f"{str(path)!r} has {act_space.n} actions, the env's action space is "
-                f"{short_repr(action_space)}"
+                f"{space_summary(action_space)}"
             )
         act_space = action_space
     # Every pickled entry is replaced by None before SB3 reads the file: none is deserialised.

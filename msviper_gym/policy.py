@@ -1,7 +1,7 @@
 """``TreePolicy``: a distilled :class:`~msviper_gym.tree.DecisionTree` as an SB3 policy.
 
 A :class:`TreePolicy` is a :class:`stable_baselines3.common.policies.BasePolicy`, so existing SB3
-code runs a tree where it ran a network (DESIGN.md §1.5)::
+code runs a tree where it ran a network::
 
     from stable_baselines3.common.evaluation import evaluate_policy
     from msviper_gym.policy import TreePolicy
@@ -44,8 +44,9 @@ attributes must change together, which :func:`attach_tree` does::
 state dict into it, which restores the tree (buffers resized to its node count). The optimizer an
 SB3 model saves as ``policy.optimizer`` is an empty Adam: a tree has no parameters. A model with a
 tree predicts and evaluates, but cannot ``learn()``: trees are grown by distillation, not gradients
-(SB3's switch to training mode raises :class:`TreeTrainingError`; PPO's rollout code fails even
-earlier, as it expects a network's values and log-probabilities).
+(``learn()`` raises :class:`TreeTrainingError`: DQN's when SB3 switches the policy to training
+mode, PPO's and A2C's when their rollout collection asks the policy for values and
+log-probabilities).
 The same recipe works for DQN: ``DQN.load`` also asks the policy for ``q_net``/``q_net_target``,
 which a TreePolicy answers with a parameter-free module of one-hot "Q-values" whose argmax is the
 tree's action.
@@ -55,6 +56,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -65,7 +67,8 @@ from numpy.typing import NDArray
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import get_device
 
-from msviper_gym.errors import MsviperError, SpaceMismatchError
+from msviper_gym.errors import MsviperError, SpaceMismatchError, short_repr
+from msviper_gym.experts import space_summary
 from msviper_gym.tree import LEAF, DecisionTree
 from msviper_gym.tree.errors import TreeFormatError
 
@@ -126,6 +129,27 @@ class TreeTrainingError(MsviperError, RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------- helpers
+# SB3's on-policy training loop, which calls ``policy(obs)`` for (actions, values, log_probs).
+_SB3_TRAINING_FRAMES = (
+    ("stable_baselines3.common.on_policy_algorithm", "collect_rollouts"),
+    ("stable_baselines3.common.on_policy_algorithm", "train"),
+    ("stable_baselines3.ppo.ppo", "train"),
+    ("stable_baselines3.a2c.a2c", "train"),
+)
+
+
+def _called_by_sb3_training(max_depth: int = 6) -> bool:
+    """Whether a caller a few frames up is SB3's on-policy training loop."""
+    frame = sys._getframe(2)
+    for _ in range(max_depth):
+        if frame is None:
+            return False
+        if (frame.f_globals.get("__name__"), frame.f_code.co_name) in _SB3_TRAINING_FRAMES:
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _encode_info(tree: DecisionTree, placeholder: bool) -> th.Tensor:
     """``tree_info``: the tree's JSON form without the per-node arrays, as uint8 bytes."""
     data = tree.to_dict()  # validates the tree
@@ -190,19 +214,21 @@ def _check_spaces(
     width = "n_features" if tree is None else str(tree.n_features)
     if not isinstance(action_space, spaces.Discrete):
         raise SpaceMismatchError(
-            f"TreePolicy needs a Discrete action space, got {action_space}: decision-tree leaves "
+            f"TreePolicy needs a Discrete action space, got {space_summary(action_space)}: "
+            "decision-tree leaves "
             "output discrete action ids. Discretise the actions (e.g. a table of motion "
             "primitives, see msviper_gym.actions) and distil against the Discrete env."
         )
     if int(action_space.start) != 0:
         raise SpaceMismatchError(
-            f"TreePolicy needs a Discrete action space starting at 0, got {action_space}: "
+            f"TreePolicy needs a Discrete action space starting at 0, got "
+            f"{space_summary(action_space)}: "
             "leaves hold action ids 0..n-1"
         )
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
         raise SpaceMismatchError(
             f"TreePolicy needs a flat Box observation space of shape ({width},), got "
-            f"{observation_space}; flatten structured observations first "
+            f"{space_summary(observation_space)}; flatten structured observations first "
             "(gymnasium.wrappers.FlattenObservation)"
         )
     if tree is None:
@@ -210,15 +236,16 @@ def _check_spaces(
     if observation_space.shape != (tree.n_features,):
         raise SpaceMismatchError(
             f"the tree splits on {tree.n_features} features but the observation space "
-            f"{observation_space} has shape {observation_space.shape}; expected "
+            f"{space_summary(observation_space)} has shape {observation_space.shape}; expected "
             f"({tree.n_features},)"
         )
     leaf_actions = tree.action[tree.is_leaf]
     bad = leaf_actions[(leaf_actions < 0) | (leaf_actions >= action_space.n)]
     if bad.size:
         raise SpaceMismatchError(
-            f"the tree's leaves return action ids {sorted(set(bad.tolist()))}, outside the "
-            f"action space {action_space} (valid ids 0..{int(action_space.n) - 1})"
+            f"the tree's leaves return action ids {short_repr(sorted(set(bad.tolist())))}, "
+            f"outside the action space {space_summary(action_space)} (valid ids "
+            f"0..{int(action_space.n) - 1})"
         )
     return (int(tree.n_features),)
 
@@ -247,7 +274,9 @@ def _encode_space(space: spaces.Space) -> dict[str, Any]:
             "high": th.from_numpy(np.array(space.high, copy=True)),
             "dtype": np.dtype(space.dtype).name,
         }
-    raise SpaceMismatchError(f"TreePolicy can save Box and Discrete spaces only, got {space}")
+    raise SpaceMismatchError(
+        f"TreePolicy can save Box and Discrete spaces only, got {space_summary(space)}"
+    )
 
 
 def _decode_space(data: Any) -> spaces.Space:
@@ -525,7 +554,8 @@ class TreePolicy(BasePolicy):
 
     def _bad_action(self, action: int) -> SpaceMismatchError:
         return SpaceMismatchError(
-            f"the tree returned action {action}, outside the action space {self.action_space}; "
+            f"the tree returned action {action}, outside the action space "
+            f"{space_summary(self.action_space)}; "
             "an edit gave a leaf an action the env does not have"
         )
 
@@ -639,7 +669,19 @@ class TreePolicy(BasePolicy):
         return th.as_tensor(actions, device=observation.device)
 
     def forward(self, obs: th.Tensor, deterministic: bool = True) -> th.Tensor:
-        """Same as :meth:`_predict`: the action ids for a tensor of observations."""
+        """Same as :meth:`_predict`: the action ids for a tensor of observations.
+
+        PPO's and A2C's rollout collection (``model.learn()``) calls the policy expecting a
+        network's ``(actions, values, log_probs)``; there it raises :class:`TreeTrainingError`
+        (instead of letting the actions be unpacked as three values).
+        """
+        if _called_by_sb3_training():
+            raise TreeTrainingError(
+                "PPO/A2C learn() cannot train a TreePolicy: their rollouts need a network's "
+                "values and log-probabilities, and a decision tree has no gradients. Trees are "
+                "fitted by distillation (msviper_gym.distill) and changed by tree edits; use a "
+                "model with a tree for predict() and evaluate_policy()."
+            )
         return self._predict(obs, deterministic=deterministic)
 
     def set_training_mode(self, mode: bool) -> None:
@@ -745,8 +787,10 @@ def attach_tree(model: Any, tree_or_policy: DecisionTree | TreePolicy) -> Any:
             or policy.action_space != model.action_space
         ):
             raise SpaceMismatchError(
-                f"the TreePolicy acts in {policy.observation_space} -> {policy.action_space}, "
-                f"the model in {model.observation_space} -> {model.action_space}; expected the same"
+                f"the TreePolicy acts in {space_summary(policy.observation_space)} -> "
+                f"{space_summary(policy.action_space)}, the model in "
+                f"{space_summary(model.observation_space)} -> {space_summary(model.action_space)}"
+                "; expected the same"
             )
     else:
         policy = TreePolicy.from_tree(tree_or_policy, model)

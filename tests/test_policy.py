@@ -650,6 +650,30 @@ class TestWithSB3:
         with pytest.raises(TreeTrainingError, match="distillation"):
             model.learn(total_timesteps=16)
 
+    @pytest.mark.parametrize("algo", [PPO, A2C])
+    def test_on_policy_learn_is_refused_clearly(self, algo, cartpole_tree: DecisionTree) -> None:
+        """PPO/A2C used to fail with 'too many values to unpack' (or, with 3 envs, unpack the
+        actions as values and log-probabilities)."""
+        for n_envs in (1, 3):
+            env = DummyVecEnv([_cartpole] * n_envs)
+            model = algo("MlpPolicy", env, n_steps=8, seed=0, device="cpu",
+                         **({"batch_size": 8} if algo is PPO else {}))  # fmt: skip
+            attach_tree(model, cartpole_tree)
+            with pytest.raises(TreeTrainingError, match=r"PPO/A2C learn\(\) cannot train"):
+                model.learn(total_timesteps=16)
+            obs = th.zeros((2, 4))
+            assert model.policy(obs).shape == (2,)  # called directly, it still acts
+
+    def test_space_mismatch_messages_are_short(self, cartpole_tree: DecisionTree) -> None:
+        wide = gym.spaces.Box(-np.inf, np.inf, (213,), np.float32)
+        with pytest.raises(SpaceMismatchError) as info:
+            TreePolicy.from_tree(cartpole_tree, (wide, gym.spaces.Discrete(2)))
+        message = str(info.value)
+        assert "Box(shape=(213,), dtype=float32)" in message and len(message) < 300
+        with pytest.raises(SpaceMismatchError) as info:
+            TreePolicy.from_tree(cartpole_tree, (wide, gym.spaces.Box(-1, 1, (3,))))
+        assert len(str(info.value)) < 400 and "Box(shape=(3,), dtype=float32)" in str(info.value)
+
     def test_training_mode_is_refused_eval_mode_is_fine(self, policy: TreePolicy) -> None:
         policy.set_training_mode(False)
         assert not policy.training
