@@ -21,7 +21,7 @@ def spec_text(*blocks: str) -> str:
 
 FAILS = spec_text("[[property]]\nname = 'no-forward-near'\nnever = ['forward']\n"
                   "[property.where]\ncells = { lags = [0], rings = [0], occupied = 'any' }\n")
-HOLDS = spec_text("[[property]]\nname = 'trivial'\nnever = [14]\n")
+HOLDS = spec_text("[[property]]\nname = 'trivial'\nalways = ['stop', 'moving']\n")
 
 
 @pytest.fixture
