@@ -489,26 +489,6 @@ def _is_indoor(env_id: str) -> bool:
     return isinstance(entry, str) and entry.startswith("msviper_gym.envs.indoor")
 
 
-def _world(env: Any) -> Any:
-    world = getattr(env.unwrapped, "world", None)
-    if world is None or not hasattr(world, "robot"):
-        raise ReportError(
-            f"{env.spec.id if env.spec else type(env.unwrapped).__name__} has no world snapshot "
-            "(env.unwrapped.world with robot, goal, room, ped_pos); trajectories need one"
-        )
-    return world
-
-
-def _outcome(info: Mapping[str, Any], terminated: bool, truncated: bool) -> str:
-    if info.get("collision"):
-        return "collision"
-    if info.get("is_success"):
-        return "success"
-    if info.get("timeout") or truncated:
-        return "timeout"
-    return "cut" if not terminated else "terminated"
-
-
 def record_trajectory(
     policy: Any,
     env_id: str,
@@ -524,7 +504,8 @@ def record_trajectory(
     """Run one episode of ``policy`` reset with ``seed`` and record it for drawing.
 
     ``policy`` is anything :func:`~msviper_gym.rollouts.as_actor` accepts (a tree, a
-    TreePolicy, an expert). The episode runs without rendering; then the recorded actions are
+    TreePolicy, an expert). The episode runs through the evaluation runner
+    (:func:`msviper_gym.evaluation.evaluate`, recording positions); then the recorded actions are
     replayed on a fresh env reset with the same seed and ``n_frames`` frames are rendered at
     evenly spaced steps (the first and the last included). ``max_steps`` caps the episode
     (default: the env's ``max_episode_steps``, else 1000). ``env_kwargs`` go to ``gym.make``;
@@ -533,7 +514,8 @@ def record_trajectory(
     """
     import gymnasium as gym
 
-    from msviper_gym.rollouts import actor_rng, as_actor
+    from msviper_gym.evaluation import evaluate
+    from msviper_gym.rollouts import GymEnvFactory, as_actor
 
     if n_frames < 1:
         raise ReportError(f"n_frames must be >= 1, got {n_frames}")
@@ -546,35 +528,24 @@ def record_trajectory(
     if render_size is not None:
         kwargs["render_size"] = int(render_size)
 
-    env = gym.make(env_id, **kwargs)
-    try:
-        limit = int(max_steps or (env.spec.max_episode_steps if env.spec else None) or 1000)
-        obs, info = env.reset(seed=int(seed))
-        world = _world(env)
-        poses = [np.asarray(world.robot, dtype=np.float64).copy()]
-        peds = [np.asarray(world.ped_pos, dtype=np.float64).copy()]
-        goal = np.asarray(world.goal, dtype=np.float64).copy()
-        room = (float(world.room[0]), float(world.room[1]))
-        rng = actor_rng(int(seed))
-        actions: list[int] = []
-        rewards: list[float] = []
-        terminated = truncated = False
-        for _ in range(limit):
-            action = int(actor.act(np.asarray(obs)[None], [rng])[0])
-            obs, reward, terminated, truncated, info = env.step(action)
-            world = env.unwrapped.world
-            actions.append(action)
-            rewards.append(float(reward))
-            poses.append(np.asarray(world.robot, dtype=np.float64).copy())
-            peds.append(np.asarray(world.ped_pos, dtype=np.float64).copy())
-            if terminated or truncated:
-                break
-        outcome = _outcome(info, bool(terminated), bool(truncated))
-        dt = getattr(env.unwrapped, "dt", None)
-    finally:
-        env.close()
-
-    pose_arr = np.stack(poses)
+    make_kwargs = {k: v for k, v in kwargs.items() if k != "scenario"}
+    result = evaluate(actor, GymEnvFactory(env_id, **make_kwargs), scenario, seeds=[int(seed)],
+                      max_steps=max_steps, record=("positions",))
+    ep = result.recordings[0]
+    if "positions" not in ep.extra:
+        raise ReportError(
+            f"{env_id} has no world snapshot (env.unwrapped.world with robot, goal, room, "
+            "ped_pos); trajectories need one"
+        )
+    pose_arr = np.asarray(ep.extra["positions"], dtype=np.float64)
+    peds = ep.extra.get("ped_positions")
+    goal = np.asarray(ep.extra["goal"], dtype=np.float64)
+    room = (float(ep.extra["room"][0]), float(ep.extra["room"][1]))
+    actions = [int(a) for a in ep.actions]
+    outcome = ("collision" if ep.collision else "success" if ep.success
+               else "timeout" if (ep.timeout or ep.truncated) else "cut" if ep.cut
+               else "terminated")
+    dt = ep.dt
     steps = len(actions)
     spaced = np.rint(np.linspace(0, steps, min(n_frames, steps + 1))).astype(int)
     wanted = sorted(set(spaced.tolist()))
@@ -596,7 +567,6 @@ def record_trajectory(
     finally:
         replay.close()
 
-    same_peds = len({p.shape for p in peds}) == 1
     return Trajectory(
         policy=name,
         scenario=scenario,
@@ -605,10 +575,10 @@ def record_trajectory(
         goal=goal,
         room=room,
         actions=np.asarray(actions, dtype=np.int64),
-        rewards=np.asarray(rewards, dtype=np.float64),
+        rewards=np.asarray(ep.rewards, dtype=np.float64),
         outcome=outcome,
         dt=float(dt) if dt is not None else None,
-        peds=np.stack(peds) if same_peds else None,
+        peds=np.asarray(peds, dtype=np.float64) if isinstance(peds, np.ndarray) else None,
         frames=frames,
         replay_consistent=consistent,
     )

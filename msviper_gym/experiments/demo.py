@@ -385,15 +385,20 @@ def detect_and_fix(run: DemoRun) -> None:
             tree=report.tree,
             source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the freezing fix",
         )
-    # the episode to draw: the first held-out one in which the original tree froze (one more
-    # pass over the fix seeds: fix_tree reports summaries, not which episode froze)
-    from msviper_gym.evaluation import evaluate
+    # the episode to draw: the first held-out one in which the original tree froze. The fix
+    # report keeps the rows of its before-run (episodes at the env's step cap); with another
+    # cap (max_steps) the episodes are run once more at that cap
+    if c.max_steps is None and report.before_run is not None:
+        seed = report.before_run.first("freezing", default=start + 1)
+    else:
+        from msviper_gym.evaluation import evaluate
 
-    episodes = evaluate(
-        base.tree, c.env_id, c.fix_scenario, c.n_fix_episodes, start + 1, max_steps=c.max_steps
-    ).episodes
-    frozen = [e["seed"] for e in episodes if e["freezing"]]
-    seed = frozen[0] if frozen else start + 1
+        episodes = evaluate(
+            base.tree, c.env_id, c.fix_scenario, c.n_fix_episodes, start + 1,
+            max_steps=c.max_steps,
+        ).episodes
+        frozen = [e["seed"] for e in episodes if e["freezing"]]
+        seed = frozen[0] if frozen else start + 1
     run.seeds["fix_trajectory_seed"] = seed
     policies = {"before": base.policy}
     if mod.n_plus:

@@ -24,18 +24,13 @@ __all__ = [
 # ---------------------------------------------------------------------------- running
 def record_episodes(policy: Any, env_id: str, scenario: str, seeds: Sequence[int],
                     record_obs: bool) -> list[Any]:
-    """Run ``policy`` once per seed (the evaluation's engine and step cap) and keep episodes."""
-    from msviper_gym.rollouts import RolloutEngine, as_actor, as_env_factory, env_horizon
+    """Run ``policy`` once per seed through the evaluation runner (its step cap: the env's
+    horizon, else 1000) and keep the episodes (with observations when ``record_obs``)."""
+    from msviper_gym.evaluation import evaluate
 
-    factory = as_env_factory(env_id)
-    probe = factory(scenario, int(seeds[0]))
-    try:
-        steps = int(env_horizon(probe) or 1000)
-    finally:
-        probe.close()
-    with RolloutEngine("inprocess") as engine:
-        return engine.run(as_actor(policy), factory, scenario, [int(s) for s in seeds], steps,
-                          env_seed=int(seeds[0]), record_obs=record_obs)
+    result = evaluate(policy, env_id, scenario, seeds=[int(s) for s in seeds],
+                      record=("obs",) if record_obs else ())
+    return list(result.recordings)
 
 
 def summarize_episodes(episodes: Sequence[Any], table: Any) -> dict[str, Any]:

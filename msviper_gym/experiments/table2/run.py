@@ -76,7 +76,7 @@ def run_table2(
     from msviper_gym.experiments.expert import load_run_expert, resolve_expert_path
     from msviper_gym.fixes import detect_tree, fix_tree
     from msviper_gym.report import prepare_output_dir
-    from msviper_gym.rollouts import as_env_factory, env_attr
+    from msviper_gym.rollouts import probe_env
 
     config = config or Table2Config()
     config.validate()
@@ -87,12 +87,9 @@ def run_table2(
     out = prepare_output_dir(config.out, prefix="table2", overwrite=config.overwrite,
                              written=WRITTEN)
     expert_obj = load_run_expert(expert_path, expert)
-    probe = as_env_factory(config.env_id)(curriculum[-1], 0)
-    try:
-        table = env_attr(probe, "action_table") or EXPANDED_ACTIONS
-        n_actions = int(probe.action_space.n)
-    finally:
-        probe.close()
+    info = probe_env(config.env_id, curriculum[-1])
+    table = info.action_table or EXPANDED_ACTIONS
+    n_actions = int(info.n_actions)
     final = curriculum[-1]
     result = Table2Result(config=config, out=out, curriculum=curriculum, command=command)
     result.per_seed = {r: {} for r in config.rows}
