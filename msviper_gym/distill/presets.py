@@ -22,18 +22,21 @@ preset               settings (besides the shared ones)
                      (``weighting="auto"``) passed to CART
 ``ssviper``          the same on the final stage only: VIPER on the final stage, the paper's
                      single-scenario baseline
-``viper``            VIPER as its reference code does it, on the final stage: D' drawn in
-                     proportion to the Q-DAgger weights with replacement
-                     (``weight_application="resample"``), as large as D up to 200,000 samples,
-                     depth cap 12 (the reference's); it differs from the reference in the shared
-                     settings (budget, 128-leaf cap on top of the depth cap, selection by the
-                     same n_cv trials for every candidate instead of successive halving with
-                     fresh rollouts per round), in collecting M trajectories *before* each tree
-                     (the reference trains its last tree without the last batch) and in training
-                     on all of D' (the reference keeps 20% aside to print an accuracy)
-``viper-reference``  closer still to the reference code, outside the shared budget: 80
-                     iterations of 10 trajectories, depth cap 12 and no leaf cap, successive-
-                     halving selection (ours doubles the trials per round and keeps them)
+``viper``            VIPER with the choices of its reference code (Bastani et al.'s Pong
+                     example: D' drawn in proportion to the Q-DAgger weights with replacement,
+                     ``weight_application="resample"``, as large as D up to 200,000 samples;
+                     depth cap 12), on the final stage. Where it is *not* the reference: the
+                     shared budget (the reference runs 80 iterations of 10 rollouts), the
+                     128-leaf cap on top of the depth cap, the selection (the same n_cv trials
+                     for every candidate, where the reference halves the candidates on fresh
+                     rounds of 50 rollouts), M trajectories collected *before* each tree (the
+                     reference trains its last tree without the last batch), training on all
+                     of D' (the reference keeps 20% aside to print an accuracy), and the
+                     ``logprob_top2`` gap standing in for Q-values with a PPO expert
+``viper-reference``  closer to the reference code, outside the shared budget: 80 iterations of
+                     10 trajectories, depth cap 12 and no leaf cap, successive-halving
+                     selection (ours doubles the trials per round and keeps the earlier ones;
+                     n_cv=20 at most, where the reference uses 50 per round)
 ``bc``               behaviour cloning, the floor: the whole budget as expert trajectories on the
                      final stage in one iteration, one tree
 ``bc-aggregated``    ablation: the ``msviper`` preset as it was before DAgger and stage weights,
