@@ -1,6 +1,7 @@
 """The environment families of msviper-gym.
 
-Each family lives in its own subpackage (``msviper_gym.envs.indoor`` ...) with the same parts:
+Each family lives in its own subpackage (``msviper_gym.envs.indoor``,
+``msviper_gym.envs.findfollow``) with the same parts:
 the env, its scenario loader and world generator, the batched vector env and the renderer.
 Subpackages load lazily, so importing one family does not pull in the others' dependencies.
 """
@@ -10,9 +11,13 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["IndoorEnv", "IndoorVectorEnv", "make_indoor_env", "make_indoor_vector_env"]
+_INDOOR = ["IndoorEnv", "IndoorVectorEnv", "make_indoor_env", "make_indoor_vector_env"]
+_FINDFOLLOW = ["FindFollowEnv", "FindFollowVectorEnv", "make_findfollow_env",
+               "make_findfollow_vector_env"]
+__all__ = _INDOOR + _FINDFOLLOW
 
-_LAZY = {name: "msviper_gym.envs.indoor" for name in __all__}
+_LAZY = {name: "msviper_gym.envs.indoor" for name in _INDOOR}
+_LAZY.update({name: "msviper_gym.envs.findfollow" for name in _FINDFOLLOW})
 
 
 def __getattr__(name: str) -> Any:

@@ -1,0 +1,145 @@
+"""Draw a warehouse into a numpy RGB image (the indoor env's rasteriser and window).
+
+The frame shows the rooms (the start room tinted blue), the walls (dark), the shelves (brown)
+and boxes (grey), the person's route (a thin red loop), the detector's view cone (yellow,
+brighter when the person is in view), the person (red; pink while pausing; ringed when in
+view), the workers (orange), the current goal (green), the exit point (a green ring) and the
+robot (blue, with a heading tick); optionally the lidar beams. World +y points up.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from msviper_gym.envs.findfollow.sim import (
+    C_HALF_FOV,
+    C_RANGE,
+    F_EXIT_X,
+    F_EXIT_Y,
+    F_GOAL_X,
+    F_GOAL_Y,
+    F_SAVED_X,
+    F_SAVED_Y,
+    I_PAUSED,
+    I_SAVED_K,
+    I_VISIBLE,
+)
+from msviper_gym.envs.indoor.render import (
+    _BEAM,
+    _FLOOR,
+    _GOAL,
+    _HIT,
+    _OBSTACLE,
+    _ROBOT,
+    _WALKER,
+    _WALL,
+    Image,
+    _Canvas,
+    _closed_loops,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from msviper_gym.envs.findfollow.sim import FindFollowSimulation
+
+__all__ = ["render_frame"]
+
+_START_ROOM = (218, 228, 245)
+_SHELF = (150, 110, 70)
+_PERSON = (215, 40, 40)
+_PAUSED = (240, 130, 170)
+_ROUTE = (230, 150, 150)
+_CONE = (245, 215, 60)
+
+
+def _boxes(canvas: _Canvas, segs: np.ndarray, color: tuple[int, int, int]) -> None:
+    loops, rest = _closed_loops(segs)
+    for quad in loops:
+        canvas.polygon(quad, color)
+    for k in rest:
+        ax, ay, bx, by = segs[k, :4]
+        canvas.line(ax, ay, bx, by, _WALL, max(2.0, 0.05 * canvas.scale))
+
+
+def _cone(canvas: _Canvas, x: float, y: float, heading: float, half: float, reach: float,
+          alpha: float) -> None:
+    """The detector's field of view as convex wedges of at most 60 degrees."""
+    parts = max(1, math.ceil(2.0 * half / (math.pi / 3.0)))
+    edges = np.linspace(heading - half, heading + half, parts + 1)
+    for a0, a1 in itertools.pairwise(edges):
+        arc = np.linspace(a0, a1, 9)
+        pts = np.concatenate([[[x, y]], np.column_stack([x + reach * np.cos(arc), y + reach * np.sin(arc)])])
+        canvas.polygon(pts, _CONE, alpha=alpha)
+
+
+def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: bool = False) -> Image:
+    """Draw warehouse ``i`` of ``sim`` into a ``(size, size, 3)`` uint8 image."""
+    world = sim.world
+    layout = sim.layouts[i]
+    width, height = (float(v) for v in world.room[i])
+    canvas = _Canvas(size, width, height)
+    canvas.polygon(np.array([[0, 0], [width, 0], [width, height], [0, height]], float), _FLOOR)
+    segs = world.segments[i, : world.n_segments[i]]
+    n_walls = n_shelf_rows = 0
+    if layout is not None:
+        x0, y0, x1, y1 = layout.rooms[layout.start_room]
+        canvas.polygon(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), _START_ROOM)
+        n_walls = layout.n_walls
+        n_shelf_rows = 4 * layout.n_shelves
+    _boxes(canvas, segs[:n_walls], _WALL)
+    _boxes(canvas, segs[n_walls : n_walls + n_shelf_rows], _SHELF)
+    _boxes(canvas, segs[n_walls + n_shelf_rows :], _OBSTACLE)
+
+    n_wp = int(world.ped_n_waypoints[i, 0]) if world.n_peds[i] else 0
+    route = world.ped_waypoints[i, 0, :n_wp]
+    if sim.ints[i, I_PAUSED] and n_wp:  # show the route as walked, not the pause spot
+        route = route.copy()
+        route[sim.ints[i, I_SAVED_K]] = sim.fs[i, F_SAVED_X : F_SAVED_Y + 1]
+    for k in range(n_wp):
+        a, b = route[k], route[(k + 1) % n_wp]
+        canvas.line(a[0], a[1], b[0], b[1], _ROUTE, 1.5, alpha=0.8)
+
+    px, py, heading = world.pose[i]
+    c = sim.consts[i]
+    visible = bool(sim.ints[i, I_VISIBLE])
+    _cone(canvas, px, py, heading, float(c[C_HALF_FOV]), float(c[C_RANGE]), 0.45 if visible else 0.2)
+
+    if beams:
+        spec = sim.lidar_spec
+        angles = spec.angles + heading
+        ranges = sim.scan[i].astype(np.float64)
+        hx = px + ranges * np.cos(angles)
+        hy = py + ranges * np.sin(angles)
+        for k in range(0, spec.n_beams, 8):
+            canvas.line(px, py, hx[k], hy[k], _BEAM, 1.0, alpha=0.6)
+        hit = ranges < spec.max_range
+        for x, y in zip(hx[hit], hy[hit], strict=True):
+            canvas.disc(x, y, 0.02, _HIT)
+
+    ex, ey = sim.fs[i, F_EXIT_X], sim.fs[i, F_EXIT_Y]
+    canvas.disc(ex, ey, 0.25, _GOAL, ring=2.0)
+    gx, gy = sim.fs[i, F_GOAL_X], sim.fs[i, F_GOAL_Y]
+    canvas.disc(gx, gy, 0.12, _GOAL)
+
+    for k in range(world.n_peds[i]):
+        x, y = world.ped_pos[i, k]
+        r = world.ped_radius[i, k]
+        if k == 0:
+            canvas.disc(x, y, r, _PAUSED if sim.ints[i, I_PAUSED] else _PERSON)
+            if visible:
+                canvas.disc(x, y, r + 0.08, _CONE, ring=3.0)
+        else:
+            canvas.disc(x, y, r, _WALKER)
+        vx, vy = world.ped_vel[i, k]
+        speed = math.hypot(vx, vy)
+        if speed > 1e-6:
+            canvas.line(x, y, x + 1.6 * r * vx / speed, y + 1.6 * r * vy / speed, _WALL, 2.0)
+
+    r = sim.robot.radius
+    canvas.disc(px, py, r, _ROBOT)
+    canvas.line(px, py, px + 1.8 * r * math.cos(heading), py + 1.8 * r * math.sin(heading),
+                (255, 255, 255), 2.0)
+    return canvas.img
