@@ -12,8 +12,11 @@ Figures (all medians of repeated ``timeit`` runs):
   and ``PPO.predict`` of a 64x64 MLP policy on the same observation; targets <= 10 µs and >= 15x;
 * 100,000 observations: ``DecisionTree.predict`` and ``TreePolicy.predict`` against
   ``DecisionTreeClassifier.predict`` on the same float64 data and on float32 data; target >= 4x.
-  ``TreePolicy.predict`` adds a check of every value for NaN/infinity (one BLAS matrix-vector
-  product of row sums, timed alone on its own row), which the raw tree does not make.
+  Batches this large are split into row chunks routed on a thread pool (the compiled kernels
+  release the GIL), one chunk per core; scikit-learn's ``predict`` runs on one core.
+  ``TreePolicy.predict`` also checks every value for NaN/infinity, chunk by chunk just before
+  routing it (the check alone, on one thread over all rows, has its own row), which the raw
+  tree does not do.
 
 Run ``python -m benchmarks tree [--quick]``.
 """
@@ -178,7 +181,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
 
     # ---------------------------------------------------------------- batch
-    print(f"{BATCH_SIZE:,} observations (median of {batch_repeat} runs)")
+    from msviper_gym.tree import _kernels, core
+
+    print(
+        f"{BATCH_SIZE:,} observations (median of {batch_repeat} runs; "
+        f"{core._n_threads()} threads for batches of {2 * core.PARALLEL_MIN_ROWS:,}+ rows)"
+    )
     for label, X in (("float64", X64), ("float32", X32)):
         expected = clf.predict(X)
         got, _ = policy.predict(X)
@@ -188,8 +196,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         sk_ms = _median_us(lambda X=X: clf.predict(X), number=1, repeat=batch_repeat) / 1e3
         pol_ms = _median_us(lambda X=X: policy.predict(X), number=1, repeat=batch_repeat) / 1e3
         dt_ms = _median_us(lambda X=X: tree.predict(X), number=1, repeat=batch_repeat) / 1e3
-        ones = np.ones(N_FEATURES, X.dtype)
-        check_ms = _median_us(lambda X=X, ones=ones: X @ ones, number=1, repeat=batch_repeat) / 1e3
+        check_ms = (
+            _median_us(
+                lambda X=X: _kernels.first_nonfinite(X, 0, X.shape[0]),
+                number=1,
+                repeat=batch_repeat,
+            )
+            / 1e3
+        )
         print(f" {label} data (predictions equal sklearn's: {agree})")
         _row("sklearn DecisionTreeClassifier.predict", f"{sk_ms:.1f} ms")
         _row(
@@ -198,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             f"{sk_ms / dt_ms:.1f}x (>= {BATCH_TARGET:g}x)",
             _mark(sk_ms / dt_ms >= BATCH_TARGET),
         )
-        _row("  NaN/inf check alone (X @ ones)", f"{check_ms:.1f} ms")
+        _row("  NaN/inf check alone (one thread)", f"{check_ms:.1f} ms")
         _row(
             "TreePolicy.predict",
             f"{pol_ms:.1f} ms",

@@ -366,8 +366,6 @@ class TreePolicy(BasePolicy):
         self._placeholder = True
         self._obs_shape: tuple[int, ...] = (0,)
         self._n_actions = 0
-        self._ones32: NDArray[np.float32] = np.ones(0, dtype=np.float32)
-        self._ones64: NDArray[np.float64] = np.ones(0, dtype=np.float64)
         self._set_tree(tree, placeholder=placeholder)
         lr = float(lr_schedule(1.0)) if lr_schedule is not None else 0.0
         # SB3 saves and restores ``policy.optimizer``; a tree has no parameters, so it is empty.
@@ -412,8 +410,6 @@ class TreePolicy(BasePolicy):
         info = _encode_info(tree, placeholder)  # validates the tree before anything changes
         self._tree = tree
         self._placeholder = placeholder
-        self._ones32 = np.ones(self._obs_shape, dtype=np.float32)
-        self._ones64 = np.ones(self._obs_shape, dtype=np.float64)
         self._write_buffers(info)
 
     def _write_buffers(self, info: th.Tensor | None = None) -> None:
@@ -521,8 +517,6 @@ class TreePolicy(BasePolicy):
             self._tree = tree
             self._placeholder = placeholder
             self._obs_shape = (tree.n_features,)
-            self._ones32 = np.ones(self._obs_shape, dtype=np.float32)
-            self._ones64 = np.ones(self._obs_shape, dtype=np.float64)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -534,19 +528,9 @@ class TreePolicy(BasePolicy):
         return data
 
     # ------------------------------------------------------------------ prediction
-    def _check_finite_batch(self, x: NDArray[np.floating[Any]]) -> None:
-        # NaN and infinity propagate through a sum, so finite row sums prove finite rows; the
-        # sums are one BLAS matrix-vector product. Only when a sum is not finite (which a sum of
-        # huge finite values can also be) does the exact, slower element check run.
-        ones = self._ones64 if x.dtype == np.float64 else self._ones32
-        with np.errstate(over="ignore", invalid="ignore"):
-            sums_finite = bool(np.isfinite(x @ ones).all())
-        if not sums_finite and not np.isfinite(x).all():
-            raise self._not_finite(x)
-
-    def _not_finite(self, x: NDArray[np.floating[Any]]) -> ObservationError:
+    def _not_finite(self, x: NDArray[np.floating[Any]], offset: int = 0) -> ObservationError:
         bad = np.argwhere(~np.isfinite(x))[0]
-        index = int(bad[0]) if x.ndim == 1 else (int(bad[0]), int(bad[1]))
+        index = int(bad[0]) if x.ndim == 1 else (int(bad[0]) + offset, int(bad[1]))
         return ObservationError(
             f"the observation contains NaN or infinity: value {x[tuple(bad)]} at index {index} "
             f"({x.dtype}); expected finite values. Check the env or wrapper that produced it."
@@ -625,8 +609,11 @@ class TreePolicy(BasePolicy):
         if x.dtype != np.float32 and x.dtype != np.float64:
             x = self._to_float32(x)
         # float64 batches go to the tree as they are (it compares in float32 without a copy).
-        self._check_finite_batch(x)
-        actions = self._tree.predict(x)
+        # Every value is checked for NaN/infinity in the pass that routes the rows (each block
+        # of rows is checked while it is read into the cache), split across threads.
+        actions, bad = self._tree._route_checked(x, True, True)
+        if bad >= 0:
+            raise self._not_finite(x[bad : bad + 1], offset=bad)
         if actions.size and actions.max() >= self._n_actions:
             raise self._bad_action(int(actions.max()))
         return actions, True
@@ -649,7 +636,9 @@ class TreePolicy(BasePolicy):
         such a value routes as infinity would.)
 
         A single observation costs about as much as :meth:`DecisionTree.predict_one` plus a
-        finiteness check (a few µs); batches use the tree's compiled kernel.
+        finiteness check (a few µs); batches use the tree's compiled kernel, with every value
+        checked for NaN/infinity chunk by chunk just before the chunk is routed, and large
+        batches are split across threads.
 
         Raises
         ------

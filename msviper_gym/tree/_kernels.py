@@ -64,6 +64,7 @@ __all__ = [
     "apply_rows",
     "boxes",
     "fill_paths",
+    "first_nonfinite",
     "preorder",
     "route",
     "route_rows",
@@ -95,6 +96,23 @@ def _apply_rows_py(X, feature, threshold, left, right, action, want_action, out)
             out[r] = action[node]
         else:
             out[r] = node
+    return -1
+
+
+def _first_nonfinite_py(X, start, stop):  # type: ignore[no-untyped-def]
+    """The first row in ``[start, stop)`` of ``X`` holding NaN or an infinity, or ``-1``.
+
+    ``v - v`` is 0 for every finite value and NaN for NaN and the infinities; the per-row test
+    is an integer OR, so the loop over a row's values vectorises without reordering float sums.
+    """
+    m = X.shape[1]
+    for r in range(start, stop):
+        bad = 0
+        for j in range(m):
+            v = X[r, j]
+            bad |= v - v != 0.0
+        if bad:
+            return r
     return -1
 
 
@@ -224,6 +242,7 @@ def _boxes_py(order, count, feature, threshold, left, right, lower, upper):  # t
 
 
 apply_rows = _jit(_apply_rows_py)
+first_nonfinite = _jit(_first_nonfinite_py)
 route_rows = _jit(_route_rows_py)
 preorder = _jit(_preorder_py)
 fill_paths = _jit(_fill_paths_py)
@@ -233,14 +252,41 @@ boxes = _jit(_boxes_py)
 _ROUTE_FAILED: list[str] = []
 
 
+#: Rows checked for NaN/infinity and then routed together by :func:`route` with ``check``:
+#: small enough that the routing finds them still in the cache.
+CHECK_CHUNK = 4096
+
+
 def route(
+    X, kfeat, threshold, kchild, inner, feature, left, right, action, want_action, out,
+    check=False,
+) -> int:  # type: ignore[no-untyped-def]
+    """Run :func:`route_rows` (or :func:`apply_rows` where the former cannot be compiled).
+
+    Returns ``-1``, or the first row that met a NaN on its path. With ``check``, every value is
+    also checked for NaN and infinity (:func:`first_nonfinite`), chunk by chunk just before the
+    chunk is routed, so the routing reads rows the check has brought into the cache; the first
+    bad row ``r`` is returned as ``len(X) + r``. The compiled kernels release the GIL.
+    """
+    if not check:
+        return _route(X, kfeat, threshold, kchild, inner, feature, left, right, action,
+                      want_action, out)  # fmt: skip
+    n = X.shape[0]
+    for s in range(0, n, CHECK_CHUNK):
+        e = min(s + CHECK_CHUNK, n)
+        r = int(first_nonfinite(X, s, e))
+        if r >= 0:
+            return n + r
+        r = _route(X[s:e], kfeat, threshold, kchild, inner, feature, left, right, action,
+                   want_action, out[s:e])  # fmt: skip
+        if r >= 0:  # pragma: no cover - a checked chunk has no NaN
+            return s + r
+    return -1
+
+
+def _route(
     X, kfeat, threshold, kchild, inner, feature, left, right, action, want_action, out
 ) -> int:  # type: ignore[no-untyped-def]
-    """Run :func:`route_rows`, or :func:`apply_rows` where the former cannot be compiled.
-
-    The block kernel uses an LLVM prefetch intrinsic; should a platform refuse to build it, the
-    plain row-by-row kernel (same results, slower) takes over and a warning says so once.
-    """
     if not _ROUTE_FAILED:
         try:
             return int(

@@ -31,7 +31,10 @@ from __future__ import annotations
 import copy as _copy
 import itertools
 import math
+import os
+import threading
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -49,9 +52,72 @@ from msviper_gym.tree._checks import (
 from msviper_gym.tree.edits import EditRecord, TreeEditsMixin
 from msviper_gym.tree.errors import TreeInputError, TreeStructureError
 
-__all__ = ["LEAF", "DecisionTree"]
+__all__ = ["LEAF", "PARALLEL_MIN_ROWS", "DecisionTree"]
 
 LEAF = -1
+
+#: A batch is split across threads (the kernels release the GIL) only into chunks of at least
+#: this many rows; smaller batches run on the calling thread.
+PARALLEL_MIN_ROWS = 16_384
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def _n_threads() -> int:
+    """The CPU cores this process may use (capped at 16)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return max(1, min(16, n))
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(_n_threads(), thread_name_prefix="msviper-tree")
+        return _POOL
+
+
+def _forget_pool_after_fork() -> None:
+    """A forked child (the process rollout backend) has none of the parent's pool threads."""
+    global _POOL, _POOL_LOCK
+    _POOL, _POOL_LOCK = None, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool_after_fork)
+
+
+def _parallel_route(args: tuple[Any, ...], X: NDArray[Any], out: NDArray[np.int64],
+                    check: bool) -> int:
+    """:func:`_kernels.route` over row chunks on the thread pool; the same return code as one
+    call over all rows (the first bad row, rows numbered from 0)."""
+    n = X.shape[0]
+    chunks = min(_n_threads(), n // PARALLEL_MIN_ROWS)
+    if chunks <= 1:
+        return _kernels.route(X, *args, out, check)
+    block = _kernels.LOCKSTEP_BLOCK
+    step = -(-n // chunks // block) * block
+    bounds = [(s, min(s + step, n)) for s in range(0, n, step)]
+    futures = [
+        _pool().submit(_kernels.route, X[a:b], *args, out[a:b], check) for a, b in bounds
+    ]
+    results = [f.result() for f in futures]
+    path_nan, nonfinite = n, n  # the first row of each kind of failure, n for none
+    for (a, b), r in zip(bounds, results, strict=True):
+        if r < 0:
+            continue
+        if r >= b - a:
+            nonfinite = min(nonfinite, a + r - (b - a))
+        else:
+            path_nan = min(path_nan, a + r)
+    if nonfinite < n:
+        return n + nonfinite
+    return path_nan if path_nan < n else -1
+
 
 _F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
@@ -623,30 +689,33 @@ class DecisionTree(TreeEditsMixin):
         return k  # type: ignore[no-any-return]
 
     def _route(self, X: ArrayLike, want_action: bool) -> NDArray[np.int64]:
-        X = self._observations(X)
+        return self._route_checked(self._observations(X), want_action, False)[0]
+
+    def _route_checked(
+        self, X: NDArray[np.floating[Any]], want_action: bool, check: bool
+    ) -> tuple[NDArray[np.int64], int]:
+        """Route a 2-D float32/float64 batch; with ``check``, also find the first row holding
+        NaN or infinity anywhere, in the same pass (returned, ``-1`` for none; the actions are
+        then incomplete). A NaN on a row's path raises :class:`TreeInputError`. Large batches
+        are split across threads."""
         self._structure()  # the kernels trust only a validated tree
         n = X.shape[0]
         if self._left[0] == LEAF:  # one leaf (possibly with no features to read)
-            return np.full(n, self._action[0] if want_action else 0, dtype=np.int64)
+            out = np.full(n, self._action[0] if want_action else 0, dtype=np.int64)
+            if check and n:
+                return out, int(_kernels.first_nonfinite(X, 0, n))
+            return out, -1
         out = np.empty(n, dtype=np.int64)
         if n:
             feat, child, inner = self._lockstep()
-            bad = _kernels.route(
-                X,
-                feat,
-                self._threshold,
-                child,
-                inner,
-                self._feature,
-                self._left,
-                self._right,
-                self._action,
-                want_action,
-                out,
-            )
+            args = (feat, self._threshold, child, inner, self._feature, self._left,
+                    self._right, self._action, want_action)  # fmt: skip
+            bad = _parallel_route(args, X, out, check)
+            if bad >= n:
+                return out, bad - n
             if bad >= 0:
                 raise self._nan_error(X, int(bad))
-        return out
+        return out, -1
 
     def apply(self, X: ArrayLike) -> NDArray[np.int64]:
         """Return the id of the leaf each row of ``X`` (shape ``(n, n_features)``) ends in."""
@@ -656,7 +725,9 @@ class DecisionTree(TreeEditsMixin):
         """Return the action for each row of ``X`` (shape ``(n, n_features)`` or ``(n_features,)``).
 
         float32 and float64 arrays are read in place, in any memory layout; other numeric
-        dtypes are converted to float32 first (as scikit-learn does).
+        dtypes are converted to float32 first (as scikit-learn does). A batch of at least
+        ``2 * PARALLEL_MIN_ROWS`` rows is split into row chunks routed on a thread pool, one per
+        core (the compiled kernels release the GIL); the result is the same.
 
         Raises
         ------

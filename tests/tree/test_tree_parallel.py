@@ -1,0 +1,118 @@
+"""Large batches split across threads, and the NaN/infinity check folded into the routing pass:
+the same predictions as scikit-learn and the same errors as one pass over all rows."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from sklearn.tree import DecisionTreeClassifier
+
+from msviper_gym.policy import ObservationError, TreePolicy
+from msviper_gym.tree import DecisionTree, _kernels, core
+from msviper_gym.tree.errors import TreeInputError
+
+N_FEATURES = 12
+
+
+@pytest.fixture(scope="module")
+def fitted() -> tuple[DecisionTreeClassifier, DecisionTree]:
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(6000, N_FEATURES))
+    X[:, -1] = 0.0  # constant: no node splits on the last feature
+    y = ((X[:, 0] > 0).astype(int) + 2 * (X[:, 3] > 0.5) + (X[:, 7] * X[:, 1] > 0)) % 5
+    noisy = rng.random(6000) < 0.2
+    y[noisy] = rng.integers(0, 5, int(noisy.sum()))
+    clf = DecisionTreeClassifier(max_depth=12, random_state=0).fit(X, y)
+    return clf, DecisionTree.from_sklearn(clf)
+
+
+@pytest.fixture()
+def four_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Split into 4 chunks of at least 1,000 rows, whatever the machine has."""
+    monkeypatch.setattr(core, "_n_threads", lambda: 4)
+    monkeypatch.setattr(core, "PARALLEL_MIN_ROWS", 1000)
+    monkeypatch.setattr(_kernels, "CHECK_CHUNK", 300)
+
+
+def batch(n: int, dtype, seed: int = 1) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(n, N_FEATURES)).astype(dtype)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("layout", ["C", "F", "strided"])
+def test_split_batches_predict_what_sklearn_predicts(fitted, four_threads, dtype, layout) -> None:
+    clf, tree = fitted
+    X = batch(5003, dtype)
+    if layout == "F":
+        X = np.asfortranarray(X)
+    elif layout == "strided":
+        X = np.repeat(X, 2, axis=0)[::2]
+    expected = clf.predict(X)
+    np.testing.assert_array_equal(tree.predict(X), expected)
+    np.testing.assert_array_equal(tree.apply(X), clf.apply(X))
+    policy = TreePolicy.from_tree(tree, (gym.spaces.Box(-np.inf, np.inf, (N_FEATURES,)),
+                                         gym.spaces.Discrete(5)))  # fmt: skip
+    np.testing.assert_array_equal(policy.predict(X)[0], expected)
+
+
+def test_a_nan_on_a_path_names_the_first_row_over_all_chunks(fitted, four_threads) -> None:
+    _, tree = fitted
+    X = batch(5003, np.float64)
+    root = int(tree.feature[0])
+    X[4200, root] = np.nan  # last chunk
+    X[1300, root] = np.nan  # second chunk: the one named
+    with pytest.raises(TreeInputError, match=rf"observation 1300 has NaN in feature {root}"):
+        tree.predict(X)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_policy_refuses_nan_or_infinity_anywhere_naming_the_first(
+    fitted, four_threads, dtype
+) -> None:
+    _, tree = fitted
+    used = set(tree.feature[tree.feature >= 0].tolist())
+    unused = next(f for f in range(N_FEATURES) if f not in used)
+    policy = TreePolicy.from_tree(tree, (gym.spaces.Box(-np.inf, np.inf, (N_FEATURES,)),
+                                         gym.spaces.Discrete(5)))  # fmt: skip
+    for value in (np.nan, np.inf, -np.inf):
+        X = batch(5003, dtype)
+        X[3999, 2] = value
+        X[2600, unused] = value  # a feature no node reads: still refused, and named first
+        with pytest.raises(ObservationError, match=rf"value {value} at index \(2600, {unused}\)"):
+            policy.predict(X)
+    X = batch(5003, dtype)
+    tree.predict(np.where(np.arange(N_FEATURES) == unused, np.inf, X))  # the raw tree allows it
+
+
+def test_first_nonfinite_finds_the_first_bad_row() -> None:
+    X = np.zeros((50, 7))
+    assert _kernels.first_nonfinite(X, 0, 50) == -1
+    X[31, 6], X[40, 0] = -np.inf, np.nan
+    assert _kernels.first_nonfinite(X, 0, 50) == 31
+    assert _kernels.first_nonfinite(X, 32, 50) == 40
+    assert _kernels.first_nonfinite(X, 0, 31) == -1
+    big = np.full((3, 4), np.finfo(np.float64).max)  # huge but finite values are fine
+    assert _kernels.first_nonfinite(big, 0, 3) == -1
+
+
+def test_small_batches_stay_on_the_calling_thread(fitted, monkeypatch: pytest.MonkeyPatch) -> None:
+    _, tree = fitted
+
+    def no_pool():
+        raise AssertionError("a small batch used the thread pool")
+
+    monkeypatch.setattr(core, "_pool", no_pool)
+    tree.predict(batch(core.PARALLEL_MIN_ROWS + 5, np.float32))
+
+
+def test_a_forked_child_predicts_with_a_pool_of_its_own(fitted, four_threads) -> None:
+    import multiprocessing
+
+    clf, tree = fitted
+    X = batch(5003, np.float32)
+    tree.predict(X)  # the parent's pool now has threads
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        got = pool.apply_async(tree.predict, (X,)).get(timeout=120)
+    np.testing.assert_array_equal(got, clf.predict(X))
