@@ -80,6 +80,10 @@ class CompiledProperty:
     any_groups:
         The ``occupied = "any"`` selections as lists of feature indices (for the LP backend, which
         encodes them as ``sum >= 1`` instead of disjuncts).
+    base_lo, base_hi:
+        The region's bounds before the ``"any"`` selections split it (for the LP backend).
+    features:
+        Every feature some disjunct constrains.
     """
 
     prop: Property
@@ -95,6 +99,7 @@ class CompiledProperty:
     any_groups: tuple[NDArray[np.int64], ...] = ()
     base_lo: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     base_hi: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    features: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def name(self) -> str:
@@ -313,7 +318,12 @@ def compile_property(
                 f"unchanged compares lags, but the {u.group!r} grid of the tree's layout has only "
                 f"{grid.shape[0]} lag", "where.unchanged", source,
             )
-        _select(layout, u.group, lags, u.rings, u.sectors, prop, "where.unchanged", source)
+        sel = _select(layout, u.group, lags, u.rings, u.sectors, prop, "where.unchanged", source)
+        if np.any(dom.kind[sel] != BINARY):
+            raise prop.error(
+                f"unchanged compares occupancy cells (bounds [0, 1]); {u.group!r} has other "
+                "features", "where.unchanged", source,
+            )
         rings = range(grid.shape[1]) if u.rings is None else u.rings
         sectors = range(grid.shape[2]) if u.sectors is None else u.sectors
         for r in rings:
@@ -357,6 +367,7 @@ def compile_property(
         prop=prop, lo=LO, hi=HI, constrained=constrained, classes=C, A=A, b=b,
         sense=tuple(sense), forbidden=forbidden, prev_feature=prev, any_groups=tuple(any_groups),
         base_lo=base_lo, base_hi=base_hi,
+        features=np.unique(np.concatenate([*constrained, np.zeros(0, dtype=np.int64)])),
     )
     if check_empty:
         _check_nonempty(cp, dom, source)

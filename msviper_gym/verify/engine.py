@@ -69,6 +69,8 @@ class LeafBoxes:
         ``(n_leaves, n_features)`` closed float32 bounds of each box within the domain.
     unreachable:
         Leaves no valid observation reaches (excluded from the checks).
+    lo_t, hi_t:
+        The bounds feature-major (``(n_features, n_leaves)``), for fast per-feature passes.
     """
 
     leaves: NDArray[np.int64]
@@ -76,6 +78,22 @@ class LeafBoxes:
     lo: NDArray[np.float64]
     hi: NDArray[np.float64]
     unreachable: NDArray[np.int64]
+    lo_t: NDArray[np.float64] = field(default=None, repr=False)  # type: ignore[assignment]
+    hi_t: NDArray[np.float64] = field(default=None, repr=False)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.lo_t is None:  # feature-major copies: one feature's bounds are contiguous
+            object.__setattr__(self, "lo_t", np.ascontiguousarray(self.lo.T))
+            object.__setattr__(self, "hi_t", np.ascontiguousarray(self.hi.T))
+
+    @property
+    def forced(self) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Feature-major masks: the box admits only values ``>= 1`` / only values ``<= 0``."""
+        cache = self.__dict__.get("_forced")
+        if cache is None:
+            cache = (self.lo_t >= 1.0, self.hi_t <= 0.0)
+            object.__setattr__(self, "_forced", cache)
+        return cache  # type: ignore[no-any-return]
 
     @classmethod
     def of(cls, tree: Any, domain: Domain) -> LeafBoxes:
@@ -239,20 +257,79 @@ class VerificationResult:
 def meets(cp: CompiledProperty, boxes: LeafBoxes, rows: NDArray[np.int64] | None = None
           ) -> NDArray[np.bool_]:
     """``(n_rows, n_disjuncts)``: whether each leaf box meets each disjunct of the region
-    (linear constraints ignored; exact for everything else)."""
-    BL = boxes.lo if rows is None else boxes.lo[rows]
-    BU = boxes.hi if rows is None else boxes.hi[rows]
-    F = np.unique(np.concatenate([*cp.constrained, np.zeros(0, dtype=np.int64)]))
-    LO, HI = cp.lo[:, F], cp.hi[:, F]  # (d, |F|)
-    ok = np.all(
-        (BL[:, None, F] <= HI[None]) & (BU[:, None, F] >= LO[None]), axis=2
-    )  # (n, d)
+    (linear constraints ignored; exact for everything else).
+
+    One pass per constrained feature over the feature-major copies of the leaf bounds, so a
+    property costs a few vector comparisons per feature it constrains.
+    """
+    LT, HT = boxes.lo_t, boxes.hi_t
+
+    def col(a: NDArray[np.float64], f: Any) -> NDArray[np.float64]:
+        return a[f] if rows is None else a[f][..., rows]
+
+    n = len(boxes) if rows is None else len(rows)
+    ok = np.ones((n, cp.n_disjuncts), dtype=bool)
+    for f in cp.features.tolist():
+        ok &= col(LT, f)[:, None] <= cp.hi[None, :, f]
+        ok &= col(HT, f)[:, None] >= cp.lo[None, :, f]
     if cp.classes.size:
-        C = cp.classes
-        lo_c = np.maximum(BL[:, None, C], cp.lo[None][:, :, C]).max(axis=3)  # (n, d, k)
-        hi_c = np.minimum(BU[:, None, C], cp.hi[None][:, :, C]).min(axis=3)
-        ok &= np.all(lo_c <= hi_c, axis=2)
+        ok &= _classes_ok(cp, boxes, rows).T
     return ok
+
+
+def _classes_ok(cp: CompiledProperty, boxes: LeafBoxes, rows: NDArray[np.int64] | None = None
+                ) -> NDArray[np.bool_]:
+    """``(n_disjuncts, n_rows)``: whether every equality class of ``unchanged`` (binary grid
+    cells) can hold one value within the leaf box ∩ the disjunct."""
+    C = cp.classes  # (k, w)
+    n = len(boxes) if rows is None else len(rows)
+    out = np.ones((cp.n_disjuncts, n), dtype=bool)
+    f1, f0 = boxes.forced
+    for d in range(cp.n_disjuncts):
+        # binary cells: a class can hold one value unless one member is forced to 1 and
+        # another to 0 (by the leaf box or the disjunct)
+        any1 = any0 = None
+        for m in range(C.shape[1]):
+            c = C[:, m]
+            g1 = f1[c] if rows is None else f1[c][:, rows]
+            g0 = f0[c] if rows is None else f0[c][:, rows]
+            g1 = g1 | (cp.lo[d, c] >= 1.0)[:, None]
+            g0 = g0 | (cp.hi[d, c] <= 0.0)[:, None]
+            any1 = g1 if any1 is None else any1 | g1
+            any0 = g0 if any0 is None else any0 | g0
+        out[d] = ~np.any(any1 & any0, axis=0)
+    return out
+
+
+def meets_all(cps: list[CompiledProperty], boxes: LeafBoxes) -> list[NDArray[np.bool_]]:
+    """:func:`meets` for many properties at once, as ``(n_disjuncts, n_leaves)`` arrays.
+
+    All their disjuncts are stacked into one disjunct-major matrix and each constrained feature
+    is compared once for every disjunct that constrains it, so the cost is a few large array
+    operations per feature rather than per property.
+    """
+    if not cps:
+        return []
+    LO = np.concatenate([cp.lo for cp in cps])
+    HI = np.concatenate([cp.hi for cp in cps])
+    starts = np.cumsum([0] + [cp.n_disjuncts for cp in cps])
+    ok = np.ones((LO.shape[0], len(boxes)), dtype=bool)
+    by_feature: dict[int, list[int]] = {}
+    for k, cp in enumerate(cps):
+        for d, feats in enumerate(cp.constrained):
+            for f in feats.tolist():
+                by_feature.setdefault(f, []).append(int(starts[k]) + d)
+    LT, HT = boxes.lo_t, boxes.hi_t
+    for f, cols in by_feature.items():
+        c = np.array(cols, dtype=np.int64)
+        ok[c] &= (LT[f][None, :] <= HI[c, f][:, None]) & (HT[f][None, :] >= LO[c, f][:, None])
+    out = []
+    for k, cp in enumerate(cps):
+        block = ok[starts[k] : starts[k + 1]]
+        if cp.classes.size:
+            block = block & _classes_ok(cp, boxes)  # the equality classes, one by one
+        out.append(block)
+    return out
 
 
 def _prev_range(cp: CompiledProperty, boxes: LeafBoxes, rows: NDArray[np.int64]
@@ -263,21 +340,25 @@ def _prev_range(cp: CompiledProperty, boxes: LeafBoxes, rows: NDArray[np.int64]
     return plo, phi
 
 
-def violating_pairs(cp: CompiledProperty, boxes: LeafBoxes
+def violating_pairs(cp: CompiledProperty, boxes: LeafBoxes,
+                    ok_t: NDArray[np.bool_] | None = None
                     ) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
     """``(rows, disjuncts, meeting)``: the leaf rows that break the claim with, for each, the
-    first disjunct where it does; ``meeting`` counts the leaves whose box meets the region."""
-    ok = meets(cp, boxes)
-    meeting = int(ok.any(axis=1).sum())
+    first disjunct where it does; ``meeting`` counts the leaves whose box meets the region.
+    ``ok_t`` is :func:`meets`'s answer transposed, when already computed."""
+    if ok_t is None:
+        ok_t = meets(cp, boxes).T
+    hit = ok_t.any(axis=0)
+    meeting = int(hit.sum())
     if cp.prev_feature >= 0:
         rows_all = np.arange(len(boxes))
         plo, phi = _prev_range(cp, boxes, rows_all)
-        bad = ok & ((phi > plo) | (plo != boxes.actions[:, None]))
+        bad = ok_t & ((phi > plo) | (plo != boxes.actions[:, None])).T
     else:
         forb = cp.forbidden[boxes.actions] if cp.forbidden.size else np.zeros(len(boxes), bool)
-        bad = ok & forb[:, None]
-    rows = np.flatnonzero(bad.any(axis=1))
-    return rows, np.argmax(bad[rows], axis=1), meeting
+        bad = ok_t & (hit & forb)[None, :]
+    rows = np.flatnonzero(bad.any(axis=0))
+    return rows, np.argmax(bad[:, rows], axis=0), meeting
 
 
 def witnesses(
@@ -340,11 +421,11 @@ def check_witness(tree: Any, cp: CompiledProperty, domain: Domain, v: Violation)
 
 def box_result(
     tree: Any, cp: CompiledProperty, boxes: LeafBoxes, compiled: CompiledSpec, *,
-    max_witnesses: int | None = None, check: bool = True,
+    max_witnesses: int | None = None, check: bool = True, ok_t: NDArray[np.bool_] | None = None,
 ) -> PropertyResult:
     """Decide one property with the box engine (it must have no linear rows)."""
     dom = compiled.domain
-    rows, dis, meeting = violating_pairs(cp, boxes)
+    rows, dis, meeting = violating_pairs(cp, boxes, ok_t)
     n_w = len(rows) if max_witnesses is None else min(len(rows), max_witnesses)
     violations: list[Violation] = []
     if n_w:
@@ -379,8 +460,14 @@ def verify_compiled(
     property (all violating leaves are always listed); every built witness is checked by
     running the tree on it unless ``check_witnesses`` is false."""
     boxes = boxes if boxes is not None else LeafBoxes.of(tree, compiled.domain)
+    props = list(compiled.properties)
+    box_props = [cp for cp in props if not cp.needs_lp]
+    blocks: dict[str, NDArray[np.bool_]] = {}
+    for s in range(0, len(box_props), _BATCH):
+        chunk = box_props[s : s + _BATCH]
+        blocks.update(zip((cp.name for cp in chunk), meets_all(chunk, boxes), strict=True))
     out = []
-    for cp in compiled.properties:
+    for cp in props:
         if cp.needs_lp:
             from msviper_gym.verify.milp import lp_result
 
@@ -388,5 +475,9 @@ def verify_compiled(
                                  check=check_witnesses))
         else:
             out.append(box_result(tree, cp, boxes, compiled, max_witnesses=max_witnesses,
-                                  check=check_witnesses))
+                                  check=check_witnesses, ok_t=blocks[cp.name]))
     return VerificationResult(out, compiled, boxes)
+
+
+#: Properties whose disjuncts are stacked into one matrix by :func:`meets_all`.
+_BATCH = 500
