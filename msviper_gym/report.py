@@ -27,17 +27,18 @@ snapshot (``env.unwrapped.world`` with ``robot``, ``goal``, ``room`` and ``ped_p
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from msviper_gym import _jsonio
+from msviper_gym._jsonio import to_jsonable
 from msviper_gym.errors import MsviperError
 
 __all__ = [
@@ -216,38 +217,10 @@ def prepare_output_dir(
     return path
 
 
-def to_jsonable(obj: Any) -> Any:
-    """``obj`` with numpy scalars and arrays, paths, tuples, sets and dataclasses turned into
-    JSON types; non-finite floats become ``None`` (strict JSON has no NaN or infinity)."""
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
-    if isinstance(obj, list | tuple | set | frozenset | range):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    if obj is None or isinstance(obj, str | int):
-        return obj
-    return str(obj)
-
-
 def write_json(path: str | os.PathLike[str], data: Any, *, indent: int = 2) -> Path:
-    """Write ``data`` (through :func:`to_jsonable`) as indented strict JSON; return the path."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(to_jsonable(data), indent=indent, allow_nan=False)
-    target.write_text(text + "\n", encoding="utf-8")
-    return target
+    """Write ``data`` (through :func:`to_jsonable`) as indented strict JSON, atomically; return
+    the path (:func:`msviper_gym._jsonio.write_json`)."""
+    return _jsonio.write_json(path, data, indent=indent)
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> Path:

@@ -18,6 +18,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from msviper_gym._provenance import package_versions as _versions
+
 if TYPE_CHECKING:
     from msviper_gym.experiments.demo import DemoRun, PolicyEntry
 
@@ -167,20 +169,6 @@ def _curve_rows(distillers: Mapping[str, Any]) -> list[list[Any]]:
 
 def _rel(path: Path, root: Path) -> str:
     return path.relative_to(root).as_posix()
-
-
-def _versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    from msviper_gym._version import __version__
-
-    out = {"msviper-gym": __version__, "python": platform.python_version()}
-    for dist in ("gymnasium", "stable-baselines3", "scikit-learn", "numpy", "torch"):
-        try:
-            out[dist] = version(dist)
-        except PackageNotFoundError:
-            continue
-    return out
 
 
 def _tree_shape(entry: PolicyEntry) -> tuple[int | None, int | None]:
