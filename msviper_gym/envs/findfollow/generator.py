@@ -95,6 +95,34 @@ class WarehouseLayout:
     n_shelves: int
     meta: dict = field(default_factory=dict)
 
+    @classmethod
+    def build(
+        cls,
+        world: WorldLayout,
+        *,
+        rooms: NDArray[np.float64] | None = None,
+        start_room: int = 0,
+        exit_goal: tuple[float, float] | None = None,
+    ) -> WarehouseLayout:
+        """Wrap a hand-built :class:`WorldLayout` (``WorldLayout.build``; pedestrian 0 is the
+        person) as a warehouse: ``rooms`` default to the one walled room, ``exit_goal`` to the
+        world's goal; the world's segments count as walls (drawn dark)."""
+        width, height = world.room
+        room_rects = np.array([[0.0, 0.0, width, height]]) if rooms is None else np.asarray(rooms, float)
+        goal = world.goal if exit_goal is None else np.asarray(exit_goal, dtype=np.float64)
+        if world.n_pedestrians < 1:
+            raise ValueError("a warehouse world needs pedestrian 0, the person to find and follow")
+        return cls(
+            world=world,
+            rooms=room_rects.reshape(-1, 4),
+            doors=np.zeros((0, 5)),
+            door_rooms=np.zeros((0, 2), dtype=np.int64),
+            start_room=int(start_room),
+            exit_goal=np.array(goal, dtype=np.float64),
+            n_walls=int(world.segments.shape[0]),
+            n_shelves=0,
+        )
+
     @property
     def route(self) -> NDArray[np.float64]:
         """The person's waypoints ``(K, 2)`` (a loop)."""
