@@ -32,10 +32,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from msviper_gym.envs.indoor.scenarios import RobotConfig, Scenario
+from msviper_gym.envs.indoor.scenarios import RobotConfig, Scenario, ScenarioError
 from msviper_gym.envs.indoor.world import WorldLayout
 
-__all__ = ["sample_layout"]
+__all__ = ["PlacementError", "sample_layout"]
 
 _TRIES = 60           # placement tries per obstacle or pedestrian
 _ROUTE_TRIES = 8      # tries per walker to find a route whose legs miss every obstacle
@@ -51,6 +51,15 @@ _MAX_WAYPOINTS = 8
  CROSSING, STAND_ON_PATH, N_CFG) = range(47)
 
 _BLOCKADE_KINDS = {"people": 1.0, "pillars": 2.0, "wall": 3.0}
+
+# counts[3] after a draw: 0, or why no world could be drawn.
+_NO_START, _NO_GOAL = 1, 2
+#: Placement tries for the start (the goal then has its own) before a world is given up.
+START_TRIES = 100 * 200
+
+
+class PlacementError(ScenarioError):
+    """A scenario whose robot or goal found no free spot in the bounded number of tries."""
 
 
 def _config(s: Scenario, robot: RobotConfig) -> NDArray[np.float64]:
@@ -344,15 +353,21 @@ def _generate(
         if not found:
             # fallback (a goal range too long for the free space): any free goal beyond
             if not have_start:
-                sx, sy = margin, margin
+                counts[3] = _NO_START  # no free spot for the robot in all the tries
+                return st[1] == 0
             gx, gy = width - margin, height - margin
             lo = x1 + margin if door else margin
+            goal_free = False
             for _ in range(1000):
                 tx = _unif(u, st, lo, width - margin)
                 ty = _unif(u, st, margin, height - margin)
                 if _clear(cfg, tx, ty, margin, 0.0, discs, 0, walls, nw):
                     gx, gy = tx, ty
+                    goal_free = True
                     break
+            if not goal_free:
+                counts[3] = _NO_GOAL
+                return st[1] == 0
         if kind == 0:
             break
         mx = (sx + gx) / 2.0
@@ -610,7 +625,7 @@ def sample_layout(
     ped_target = np.zeros(n_ped, dtype=np.int64)
     pose = np.zeros(3)
     goal = np.zeros(2)
-    counts = np.zeros(3, dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
     u = generator.random(512 + 96 * (n_circ + n_ped) + 24 * n_seg)
     while not _generate(u, cfg, segs, circles, ped_pos, ped_vel, ped_r, ped_speed, ped_wp,
                         ped_nwp, ped_target, pose, goal, counts):
@@ -620,7 +635,16 @@ def sample_layout(
         ped_wp[:] = 0.0
         ped_nwp[:] = 1
         ped_target[:] = 0
-    ns, nc, npd = (int(c) for c in counts)
+        counts[3] = 0
+    if counts[3]:
+        what = "the robot" if counts[3] == _NO_START else "the goal"
+        raise PlacementError(
+            f"scenario {scenario.name!r}: found no free spot for {what} in {START_TRIES:,} tries "
+            f"({scenario.room[0]:g} x {scenario.room[1]:g} m room, {scenario.clearance:g} m "
+            f"clearance, goal {scenario.goal_distance[0]:g}-{scenario.goal_distance[1]:g} m "
+            "away); the scenario's obstacles, doorway or clearance leave no room"
+        )
+    ns, nc, npd = (int(c) for c in counts[:3])
     return WorldLayout(
         room=(float(cfg[W]), float(cfg[H])),
         segments=segs[:ns],

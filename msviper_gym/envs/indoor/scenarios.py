@@ -416,6 +416,8 @@ class ScenarioSet:
             raise ScenarioError(
                 f"{self.source}: curriculum.timesteps must be positive, got {list(self.timesteps)}"
             )
+        for name, scenario in self.scenarios.items():
+            _check_placements(f"{self.source}: [scenarios.{name}]", scenario, self.robot)
 
     @property
     def names(self) -> list[str]:
@@ -580,6 +582,68 @@ def _check_feasible(where: str, s: Scenario) -> None:
             raise ScenarioError(f"{where}.doorway: opening plus margins exceed the room height {height}")
     if s.blockade is not None and s.blockade.length[1] + 2 * s.blockade.gap >= max(width, height):
         raise ScenarioError(f"{where}.blockade: the row and its gaps cannot fit in the room {s.room}")
+
+
+#: Most pedestrians (walking, standing and a blockade's people together) a world may hold, and
+#: most static obstacles (boxes, pillars and a blockade's pillars).
+MAX_PEDESTRIANS = 200
+MAX_OBSTACLES = 200
+
+
+def _check_placements(where: str, s: Scenario, robot: RobotConfig) -> None:
+    """Refuse a scenario whose placements cannot all be made inside its room, before any
+    episode: the robot and the goal (``robot.radius + clearance`` from every wall, and
+    ``goal_distance`` apart), the doorway's two sides, and bounded numbers of pedestrians and
+    obstacles. Each message names the key at fault."""
+    width, height = s.room
+    margin = robot.radius + s.clearance
+    if min(width, height) <= 2 * margin:
+        raise ScenarioError(
+            f"{where}.clearance: {s.clearance:g} m of clearance plus the robot's "
+            f"{robot.radius:g} m radius leave no place for the robot or the goal in the "
+            f"{width:g} x {height:g} m room (each side must exceed {2 * margin:g} m)"
+        )
+    if s.doorway is not None:
+        d = s.doorway
+        left = d.position[0] * width - d.depth[1] / 2.0
+        right = width - (d.position[1] * width + d.depth[1] / 2.0)
+        if min(left, right) <= 2 * margin:
+            raise ScenarioError(
+                f"{where}.doorway.position: with its wall at {d.position[0]:g}-{d.position[1]:g} "
+                f"of the {width:g} m width (up to {d.depth[1]:g} m deep), one side is "
+                f"{min(left, right):.2f} m wide, too narrow for the robot and its clearance "
+                f"({2 * margin:g} m)"
+            )
+    reach = math.hypot(width - 2 * margin, height - 2 * margin)
+    if s.goal_distance[0] > reach:
+        raise ScenarioError(
+            f"{where}.goal_distance: the low end {s.goal_distance[0]:g} m is farther than any "
+            f"two free points of the {width:g} x {height:g} m room ({reach:.2f} m with "
+            f"{margin:g} m kept from the walls)"
+        )
+    p, b = s.pedestrians, s.blockade
+    blockade_people = b.max_elements() if b is not None and b.kind == "people" else 0
+    blockade_pillars = b.max_elements() if b is not None and b.kind == "pillars" else 0
+    if b is not None and max(blockade_people, blockade_pillars) > MAX_PEDESTRIANS:
+        raise ScenarioError(
+            f"{where}.blockade.spacing: {b.spacing:g} m along a row of up to {b.length[1]:g} m "
+            f"makes {b.max_elements()} {b.kind}; at most {MAX_PEDESTRIANS} are supported (use "
+            'a larger spacing, or kind = "wall")'
+        )
+    people = p.walking[1] + p.standing[1] + blockade_people
+    if people > MAX_PEDESTRIANS:
+        key = "pedestrians.walking" if p.walking[1] >= p.standing[1] else "pedestrians.standing"
+        raise ScenarioError(
+            f"{where}.{key}: up to {people} pedestrians in one world; at most "
+            f"{MAX_PEDESTRIANS} are supported"
+        )
+    o = s.obstacles
+    if o.boxes[1] + o.pillars[1] + blockade_pillars > MAX_OBSTACLES:
+        key = "obstacles.boxes" if o.boxes[1] >= o.pillars[1] else "obstacles.pillars"
+        raise ScenarioError(
+            f"{where}.{key}: up to {o.boxes[1] + o.pillars[1] + blockade_pillars} obstacles in "
+            f"one world; at most {MAX_OBSTACLES} are supported"
+        )
 
 
 def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> ScenarioSet:
