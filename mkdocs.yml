@@ -50,6 +50,7 @@ nav:
   - Distillation: distillation.md
   - Trees and TreePolicy: tree.md
   - Fixing trees: fixing.md
+  - Verifying trees: verification.md
   - Writing a plugin: plugins.md
   - Command line: cli.md
   - Reproductions: reproductions.md
