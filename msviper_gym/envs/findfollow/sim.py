@@ -53,16 +53,16 @@ GOAL_SOURCES = ("seen", "last_seen", "exit", "route")
 _SEEN, _LAST_SEEN, _EXIT, _ROUTE = range(4)
 _EXIT_STAGE, _FIND_STAGE, _FOLLOW_STAGE = range(3)
 _MAX_PAUSES = 32
-_NEVER = 1e9  # the "seconds since seen" of a person not yet seen
+_NEVER = 10**9  # the steps out of view of a person not yet seen
 
 # float state columns
-(F_PREV_DIST, F_PATH, F_SEEN_AGE, F_LAST_X, F_LAST_Y, F_TDIST, F_TANGLE, F_GOAL_X, F_GOAL_Y,
+(F_PREV_DIST, F_PATH, F_LAST_X, F_LAST_Y, F_TDIST, F_TANGLE, F_GOAL_X, F_GOAL_Y,
  F_GOAL_DIST, F_SAVED_X, F_SAVED_Y, F_SAVED_SPEED, F_ROOM_X0, F_ROOM_Y0, F_ROOM_X1, F_ROOM_Y1,
- F_EXIT_X, F_EXIT_Y, N_F) = range(20)
+ F_EXIT_X, F_EXIT_Y, N_F) = range(19)
 # int state columns
 (I_STEPS, I_MAX_STEPS, I_STAGE, I_SOURCE, I_PREV_SOURCE, I_FOLLOW_STEPS, I_EVER_SEEN,
  I_EXITED, I_VISIBLE, I_FOLLOWING, I_SUCCESS, I_TIMEOUT, I_LOST, I_PAUSED, I_PAUSE_K,
- I_N_PAUSES, I_SAVED_K, N_I) = range(18)
+ I_N_PAUSES, I_SAVED_K, I_UNSEEN, N_I) = range(19)
 # per-world constants
 (C_SUCCESS, C_COLLISION, C_PROGRESS, C_STEP, C_EXIT_BONUS, C_FOLLOW, C_TOO_CLOSE, C_LOST,
  C_BAND_LO, C_BAND_HI, C_COS_AHEAD, C_FIND_RANGE, C_SUCCESS_SHARE, C_LOSE_TIME, C_EXIT_DEPTH,
@@ -133,10 +133,10 @@ def _advance(
         if visible:
             fs[b, F_LAST_X] = qx
             fs[b, F_LAST_Y] = qy
-            fs[b, F_SEEN_AGE] = 0.0
+            ints[b, I_UNSEEN] = 0
             ints[b, I_EVER_SEEN] = 1
         elif not resetting:
-            fs[b, F_SEEN_AGE] += dt
+            ints[b, I_UNSEEN] += 1
         e = c[C_EXIT_DEPTH]
         outside = (px < fs[b, F_ROOM_X0] - e or px > fs[b, F_ROOM_X1] + e
                    or py < fs[b, F_ROOM_Y0] - e or py > fs[b, F_ROOM_Y1] + e)
@@ -153,7 +153,7 @@ def _advance(
             src = _SEEN
             gx = qx
             gy = qy
-        elif ints[b, I_EVER_SEEN] == 1 and fs[b, F_SEEN_AGE] <= c[C_MEMORY]:
+        elif ints[b, I_EVER_SEEN] == 1 and ints[b, I_UNSEEN] <= c[C_MEMORY]:
             src = _LAST_SEEN
             gx = fs[b, F_LAST_X]
             gy = fs[b, F_LAST_Y]
@@ -213,7 +213,7 @@ def _advance(
                 if newly_exited:
                     r += c[C_EXIT_BONUS]
             else:
-                lost = not visible and fs[b, F_SEEN_AGE] >= c[C_LOSE_TIME] and not hit
+                lost = not visible and ints[b, I_UNSEEN] >= c[C_LOSE_TIME] and not hit
                 if following:
                     r += c[C_FOLLOW]
                 elif visible and d < c[C_BAND_LO]:
@@ -282,9 +282,11 @@ def _constants(s: Scenario, dt: float, max_goal: float) -> NDArray[np.float64]:
     c[C_EXIT_BONUS], c[C_FOLLOW], c[C_TOO_CLOSE], c[C_LOST] = rw.exit_bonus, rw.follow, rw.too_close, rw.lost
     c[C_BAND_LO], c[C_BAND_HI] = f.band
     c[C_COS_AHEAD] = math.cos(math.radians(f.ahead_angle_deg))
-    c[C_FIND_RANGE], c[C_SUCCESS_SHARE], c[C_LOSE_TIME] = f.find_range, f.success_share, f.lose_time
+    c[C_FIND_RANGE], c[C_SUCCESS_SHARE] = f.find_range, f.success_share
+    # memory and lose_time are counted in whole steps out of view
+    c[C_LOSE_TIME] = round(f.lose_time / dt) if math.isfinite(f.lose_time) else math.inf
     c[C_EXIT_DEPTH] = f.exit_depth
-    c[C_RANGE], c[C_HALF_FOV], c[C_MEMORY] = t.range, math.radians(t.fov_deg) / 2.0, t.memory
+    c[C_RANGE], c[C_HALF_FOV], c[C_MEMORY] = t.range, math.radians(t.fov_deg) / 2.0, round(t.memory / dt)
     c[C_DT], c[C_MAX_GOAL] = dt, max_goal
     return c
 
@@ -404,7 +406,7 @@ class FindFollowSimulation:
             ints = self.ints[i]
             fs[:] = 0.0
             ints[:] = 0
-            fs[F_SEEN_AGE] = _NEVER
+            ints[I_UNSEEN] = _NEVER
             fs[F_ROOM_X0:F_ROOM_Y1 + 1] = layout.rooms[layout.start_room]
             fs[F_EXIT_X:F_EXIT_Y + 1] = layout.exit_goal
             ints[I_MAX_STEPS] = limit if self.step_cap is None else min(limit, self.step_cap)
