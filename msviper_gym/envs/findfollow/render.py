@@ -1,20 +1,20 @@
 """Draw a warehouse into a numpy RGB image (the indoor env's rasteriser and window).
 
 The frame shows the rooms (the start room tinted blue), the walls (dark), the shelves (brown)
-and boxes (grey), the person's route (a thin red loop), the detector's view cone (yellow,
-brighter when the person is in view), the person (red; pink while pausing; ringed when in
+and boxes (grey), the person's route (a thin red loop), the detector's view cone (yellow, cut
+short where walls and boxes occlude it, brighter when the person is in view), the person (red; pink while pausing; ringed when in
 view), the workers (orange), the current goal (green), the exit point (a green ring) and the
 robot (blue, with a heading tick); optionally the lidar beams. World +y points up.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from msviper_gym.envs.findfollow.scenarios import STAGES
 from msviper_gym.envs.findfollow.sim import (
     C_HALF_FOV,
     C_RANGE,
@@ -26,8 +26,10 @@ from msviper_gym.envs.findfollow.sim import (
     F_SAVED_Y,
     I_PAUSED,
     I_SAVED_K,
+    I_STAGE,
     I_VISIBLE,
 )
+from msviper_gym.envs.indoor.lidar import cast_scan
 from msviper_gym.envs.indoor.render import (
     _BEAM,
     _FLOOR,
@@ -64,15 +66,23 @@ def _boxes(canvas: _Canvas, segs: np.ndarray, color: tuple[int, int, int]) -> No
         canvas.line(ax, ay, bx, by, _WALL, max(2.0, 0.05 * canvas.scale))
 
 
-def _cone(canvas: _Canvas, x: float, y: float, heading: float, half: float, reach: float,
+def _cone(canvas: _Canvas, sim: FindFollowSimulation, i: int, half: float, reach: float,
           alpha: float) -> None:
-    """The detector's field of view as convex wedges of at most 60 degrees."""
-    parts = max(1, math.ceil(2.0 * half / (math.pi / 3.0)))
-    edges = np.linspace(heading - half, heading + half, parts + 1)
-    for a0, a1 in itertools.pairwise(edges):
-        arc = np.linspace(a0, a1, 9)
-        pts = np.concatenate([[[x, y]], np.column_stack([x + reach * np.cos(arc), y + reach * np.sin(arc)])])
-        canvas.polygon(pts, _CONE, alpha=alpha)
+    """The detector's view: a fan of rays over its field of view, cut short by walls and
+    boxes (the lidar's ray cast), drawn as thin triangles."""
+    world = sim.world
+    n = max(3, math.ceil(math.degrees(2.0 * half) / 2.0) + 1)
+    angles = np.linspace(-half, half, n)
+    params = np.array([-half, angles[1] - angles[0], reach])
+    ranges = np.empty(n)
+    cast_scan(world.pose[i], world.segments[i], world.n_segments[i], world.circles[i],
+              world.n_circles[i], world.ped_pos[i], world.ped_radius[i], 0, np.cos(angles),
+              np.sin(angles), params, ranges)
+    x, y, heading = world.pose[i]
+    ex = x + ranges * np.cos(angles + heading)
+    ey = y + ranges * np.sin(angles + heading)
+    for k in range(n - 1):
+        canvas.polygon(np.array([[x, y], [ex[k], ey[k]], [ex[k + 1], ey[k + 1]]]), _CONE, alpha=alpha)
 
 
 def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: bool = False) -> Image:
@@ -105,7 +115,7 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
     px, py, heading = world.pose[i]
     c = sim.consts[i]
     visible = bool(sim.ints[i, I_VISIBLE])
-    _cone(canvas, px, py, heading, float(c[C_HALF_FOV]), float(c[C_RANGE]), 0.45 if visible else 0.2)
+    _cone(canvas, sim, i, float(c[C_HALF_FOV]), float(c[C_RANGE]), 0.45 if visible else 0.25)
 
     if beams:
         spec = sim.lidar_spec
@@ -119,8 +129,8 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
         for x, y in zip(hx[hit], hy[hit], strict=True):
             canvas.disc(x, y, 0.02, _HIT)
 
-    ex, ey = sim.fs[i, F_EXIT_X], sim.fs[i, F_EXIT_Y]
-    canvas.disc(ex, ey, 0.25, _GOAL, ring=2.0)
+    if sim.ints[i, I_STAGE] != STAGES.index("follow"):
+        canvas.disc(sim.fs[i, F_EXIT_X], sim.fs[i, F_EXIT_Y], 0.25, _GOAL, ring=2.0)
     gx, gy = sim.fs[i, F_GOAL_X], sim.fs[i, F_GOAL_Y]
     canvas.disc(gx, gy, 0.12, _GOAL)
 

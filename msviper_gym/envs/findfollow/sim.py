@@ -93,9 +93,10 @@ def _advance(
     """
     for b in range(mask.shape[0]):
         if not mask[b]:
-            reward[b] = 0.0
-            terminated[b] = False
-            truncated[b] = False
+            if not resetting:  # a reset leaves the other rows' step results alone
+                reward[b] = 0.0
+                terminated[b] = False
+                truncated[b] = False
             continue
         c = consts[b]
         dt = c[C_DT]
