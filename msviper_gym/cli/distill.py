@@ -29,6 +29,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from msviper_gym.cli._types import non_negative_int, positive_int
 from msviper_gym.errors import MsviperError
 
 __all__ = ["CliDistillError", "register"]
@@ -70,6 +71,18 @@ def _check_output_file(path: str) -> None:
         raise CliDistillError(f"--json {path}: not writable")
 
 
+def _check_run_dir(path: str) -> None:
+    """Fail before any work, creating nothing, when ``--out`` cannot become a run directory."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise CliDistillError(f"--out {path}: is a file; expected a run directory")
+    folder = target
+    while not folder.exists():  # the nearest existing folder must let us create the rest
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise CliDistillError(f"--out {path}: {str(folder)!r} is not writable")
+
+
 def _fmt(value: Any, percent: bool = False, digits: int = 3) -> str:
     if value is None:
         return "n/a"
@@ -83,10 +96,10 @@ def _run_distill(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from msviper_gym.distill import RunDir, make_distiller
+    from msviper_gym.distill import make_distiller
     from msviper_gym.experts import load_expert
 
-    RunDir(args.out).ensure_writable()  # an unwritable --out fails before anything is loaded
+    _check_run_dir(args.out)  # an unusable --out fails before anything is loaded or created
     overrides: dict[str, Any] = {
         "run_dir": args.out,
         "backend": args.backend,
@@ -146,8 +159,6 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     from msviper_gym.evaluation import evaluate
     from msviper_gym.rollouts import GymEnvFactory
 
-    if args.episodes < 1:
-        raise CliDistillError(f"--episodes must be >= 1, got {args.episodes}")
     if args.json is not None:
         _check_output_file(args.json)
     from msviper_gym.experts import load_policy
@@ -208,15 +219,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--algo", choices=list(PRESET_NAMES), default="msviper", help="preset (msviper)")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--scenarios", help="comma-separated scenario list E (default: the curriculum)")
-    p.add_argument("--n-iter", type=int, help="iterations per scenario N")
-    p.add_argument("--trajectories", type=int, help="trajectories per iteration M")
-    p.add_argument("--length", type=int, help="trajectory length l_t")
-    p.add_argument("--sample-size", type=int, help="samples drawn per tree n_s")
-    p.add_argument("--eval-episodes", type=int, help="evaluation trials per candidate n_cv")
-    p.add_argument("--max-depth", type=int, help="CART max_depth")
+    p.add_argument("--n-iter", type=positive_int, help="iterations per scenario N")
+    p.add_argument("--trajectories", type=positive_int, help="trajectories per iteration M")
+    p.add_argument("--length", type=positive_int, help="trajectory length l_t")
+    p.add_argument("--sample-size", type=positive_int, help="samples drawn per tree n_s")
+    p.add_argument("--eval-episodes", type=positive_int, help="evaluation trials per candidate n_cv")
+    p.add_argument("--max-depth", type=positive_int, help="CART max_depth")
     p.add_argument("--backend", choices=list(BACKENDS), default="inprocess")
-    p.add_argument("--workers", type=int, help="worker processes / Ray tasks")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=positive_int, help="worker processes / Ray tasks")
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--vecnormalize", help="VecNormalize statistics the expert was trained with")
     p.add_argument("--expert-algo", help="PPO, A2C or DQN (default: detected from the zip)")
@@ -232,12 +243,12 @@ def register(subparsers: Any) -> None:
     e.add_argument("policy", help="tree .json or SB3 model .zip")
     e.add_argument("--env", required=True, help="Gymnasium env id")
     e.add_argument("--scenario", help="scenario name (default: the env's default)")
-    e.add_argument("--episodes", type=int, default=20)
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--max-steps", type=int, help="step cap (default: the env's horizon)")
+    e.add_argument("--episodes", type=positive_int, default=20)
+    e.add_argument("--seed", type=non_negative_int, default=0)
+    e.add_argument("--max-steps", type=positive_int, help="step cap (default: the env's horizon)")
     e.add_argument("--json", help="write the metrics and every episode to this JSON file")
     e.add_argument("--vecnormalize", help="VecNormalize statistics of an SB3 policy")
     e.add_argument("--trust-pickle", action="store_true", help=TRUST_HELP)
     e.add_argument("--backend", choices=list(BACKENDS), default="inprocess")
-    e.add_argument("--workers", type=int)
+    e.add_argument("--workers", type=positive_int)
     e.set_defaults(func=_run_evaluate)

@@ -36,6 +36,7 @@ __all__ = [
     "CorruptRunError",
     "ResumeState",
     "RunDir",
+    "RunDirBusyError",
     "RunDirError",
 ]
 
@@ -57,8 +58,41 @@ class CorruptRunError(RunDirError):
     """A file of a run directory is missing or damaged (the message names the file)."""
 
 
+class RunDirBusyError(RunDirError):
+    """Another run or resume holds the run directory's lock."""
+
+
 class ConfigMismatchError(MsviperError, ValueError):
     """A resume with settings other than those the run was started with."""
+
+
+class _DirLock:
+    """An exclusive, non-blocking ``flock`` on a directory, released when closed or collected."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = -1
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows has no flock: runs are not locked
+            return
+        self.fd = os.open(path, os.O_RDONLY)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self.fd)
+            self.fd = -1
+            raise RunDirBusyError(
+                f"{str(path)!r} is in use by another distillation run (its lock is held); wait "
+                "for it to finish or choose another directory"
+            ) from None
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+    def __del__(self) -> None:
+        self.release()
 
 
 def _dumps(data: Any) -> bytes:
@@ -87,6 +121,21 @@ class RunDir:
         self.data_dir = self.path / "data"
         self.tree_dir = self.path / "trees"
         self._entries: list[dict[str, Any]] = []
+        self._lock: Any = None
+
+    # ------------------------------------------------------------------ the lock
+    def lock(self) -> None:
+        """Take the directory's lock (an OS file lock on the directory itself, held while this
+        object lives or until :meth:`unlock`), or raise :class:`RunDirBusyError` when another
+        run or resume holds it. The OS drops the lock when the process dies, even by SIGKILL."""
+        if self._lock is None:
+            self._lock = _DirLock(self.path)
+
+    def unlock(self) -> None:
+        """Release the lock taken by :meth:`lock`."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
 
     # ------------------------------------------------------------------ opening
     def ensure_writable(self) -> None:
@@ -111,6 +160,7 @@ class RunDir:
     def start(self, config: dict[str, Any]) -> None:
         """Begin a new run: refuse a directory that already holds one, then write the config."""
         self.ensure_writable()
+        self.lock()
         if self.exists():
             raise RunDirError(
                 f"{str(self.path)!r} already holds a distillation run; resume it (resume=True, "
@@ -134,6 +184,7 @@ class RunDir:
         A directory without ``config.json`` is started fresh (nothing was committed there).
         """
         self.ensure_writable()
+        self.lock()
         if not self.exists():
             self.start(config)
             return ResumeState()
@@ -150,8 +201,8 @@ class RunDir:
             )
         self._check_settings(saved["settings"], config)
         entries = self._read_manifest()
+        self._check_entries(entries)
         history = self._read_history(len(entries))
-        self._clean(entries)
         state = ResumeState(history=history)
         from msviper_gym.tree import DecisionTree
 
@@ -181,8 +232,40 @@ class RunDir:
                 raise CorruptRunError(f"{tree_path}: cannot be read as a tree: {exc}") from exc
             state.chunks.append(chunk)
             state.trees.append(tree)
+        self._clean(entries)  # only once every committed file has been checked
         self._entries = list(entries)
         return state
+
+    def _check_entries(self, entries: list[dict[str, Any]]) -> None:
+        """Refuse manifest paths other than the ones :meth:`commit` writes, and a manifest
+        missing from a directory that has committed iterations, before anything is removed."""
+        for i, e in enumerate(entries):
+            expected = (f"data/iter_{i:05d}.npz", f"trees/iter_{i:05d}.json")
+            if (e["chunk"], e["tree"]) != expected:
+                raise CorruptRunError(
+                    f"{self.path / MANIFEST}: iteration {i} lists {e['chunk']!r:.80} and "
+                    f"{e['tree']!r:.80}; expected {list(expected)} (the manifest is damaged)"
+                )
+        if entries or (self.path / MANIFEST).exists():
+            return
+        # Without a manifest only iteration 0 can have been in flight (killed before its commit);
+        # files of a later iteration mean a manifest existed and was lost.
+        later = sorted(
+            p.name
+            for folder in (self.data_dir, self.tree_dir)
+            if folder.is_dir()
+            for p in folder.iterdir()
+            if p.is_file() and p.name.startswith("iter_") and not p.name.startswith("iter_00000.")
+        )
+        history = self.path / HISTORY
+        n_lines = len(history.read_bytes().splitlines()) if history.is_file() else 0
+        if later or n_lines > 1:
+            raise CorruptRunError(
+                f"{self.path / MANIFEST} is missing, but the run directory holds committed "
+                f"iterations ({len(later)} iteration files such as {later[:2]}, {n_lines} "
+                "history lines); refusing to start it over. Restore the manifest, or delete the "
+                "directory to start again"
+            )
 
     def _check_settings(self, saved: dict[str, Any], config: dict[str, Any]) -> None:
         current = json.loads(json.dumps(config))  # normalise tuples etc. as they were saved

@@ -135,5 +135,89 @@ def test_evaluate_errors(expert_zip, tmp_path, capsys) -> None:
         == 1
     )
     assert "does not exist" in capsys.readouterr().err
-    assert main(["evaluate", str(expert_zip), "--env", "CartPole-v1", "--episodes", "0"]) == 1
-    assert "--episodes must be >= 1" in capsys.readouterr().err
+    for flag in ("--episodes", "--max-steps", "--workers"):
+        with pytest.raises(SystemExit) as info:
+            main(["evaluate", str(expert_zip), "--env", "CartPole-v1", flag, "0"])
+        assert info.value.code == 2
+        assert f"argument {flag}: expected a positive integer, got '0'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("expert", "extra", "message"),
+    [
+        ("missing.zip", [], "does not exist"),
+        ("corrupt.zip", [], "corrupt zip"),
+        ("notsb3.zip", [], "without a 'data' entry"),
+        ("good", ["--expert-algo", "PP0"], "unknown algorithm 'PP0'"),
+        ("good", ["--vecnormalize", "missing.pkl"], "does not exist"),
+    ],
+)
+def test_a_refused_distill_leaves_no_run_directory(
+    expert_zip, tmp_path, capsys, expert: str, extra: list, message: str
+) -> None:
+    import zipfile
+
+    (tmp_path / "corrupt.zip").write_bytes(expert_zip.read_bytes()[:3000])
+    with zipfile.ZipFile(tmp_path / "notsb3.zip", "w") as z:
+        z.writestr("hello.txt", "hi")
+    path = expert_zip if expert == "good" else tmp_path / expert
+    extra = [str(tmp_path / e) if e.endswith(".pkl") else e for e in extra]
+    out = tmp_path / "out" / "run"
+    assert distill(path, out, "--quiet", *extra) == 1
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("flag", ["--n-iter", "--trajectories", "--length", "--sample-size",
+                                  "--eval-episodes", "--max-depth", "--workers"])  # fmt: skip
+def test_distill_integers_are_checked_before_anything_is_created(
+    expert_zip, tmp_path, capsys, flag: str
+) -> None:
+    with pytest.raises(SystemExit):
+        main(["distill", "--env", "CartPole-v1", "--expert", str(expert_zip), "--out",
+              str(tmp_path / "run"), flag, "0"])  # fmt: skip
+    assert "expected a positive integer" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_busy_run_directory_is_refused_in_one_line(expert_zip, tmp_path, capsys) -> None:
+    from msviper_gym.distill.rundir import RunDir, RunDirBusyError
+
+    out = tmp_path / "run"
+    assert distill(expert_zip, out, "--quiet", n_iter="1") == 0
+    holder = RunDir(out)
+    holder.lock()  # a run still writing the directory
+    try:
+        with pytest.raises(RunDirBusyError, match="in use by another distillation run"):
+            RunDir(out).lock()
+        assert distill(expert_zip, out, "--quiet", "--resume", n_iter="1") == 1
+        err = capsys.readouterr().err
+        assert "in use by another distillation run" in err and len(err.strip().splitlines()) == 1
+    finally:
+        holder.unlock()
+    assert distill(expert_zip, out, "--quiet", "--resume", n_iter="1") == 0  # free again
+
+
+def test_resume_refuses_a_lost_manifest_and_a_damaged_one_before_deleting(
+    expert_zip, tmp_path, capsys
+) -> None:
+    out = tmp_path / "run"
+    assert distill(expert_zip, out, "--quiet") == 0
+    files = sorted(p.name for p in (out / "data").iterdir())
+    assert files == ["iter_00000.npz", "iter_00001.npz"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    damaged = json.loads(json.dumps(manifest))
+    damaged["iterations"][0]["chunk"] = "data/elsewhere.npz"
+    (out / "manifest.json").write_text(json.dumps(damaged))
+    capsys.readouterr()
+    assert distill(expert_zip, out, "--quiet", "--resume") == 1
+    assert "the manifest is damaged" in capsys.readouterr().err
+    assert sorted(p.name for p in (out / "data").iterdir()) == files  # nothing deleted
+    (out / "manifest.json").unlink()
+    assert distill(expert_zip, out, "--quiet", "--resume") == 1
+    err = capsys.readouterr().err
+    assert "manifest.json is missing, but the run directory holds committed iterations" in err
+    assert sorted(p.name for p in (out / "data").iterdir()) == files
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert distill(expert_zip, out, "--quiet", "--resume") == 0
