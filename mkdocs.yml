@@ -47,6 +47,8 @@ nav:
   - Architecture: architecture.md
   - Environments:
       - MSViper/Indoor-v0: envs/indoor.md
+      - MSViper/FindFollow-v0: envs/findfollow.md
+      - MSViper/Terrain-v0: envs/terrain.md
   - Distillation: distillation.md
   - Trees and TreePolicy: tree.md
   - Fixing trees: fixing.md

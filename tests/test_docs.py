@@ -164,7 +164,8 @@ def test_dotted_names_in_the_docs_exist() -> None:
 
 
 def test_repository_paths_in_the_docs_exist() -> None:
-    top = ("msviper_gym/", "tests/", "benchmarks/", "envs/", "experts/", "plugins/", "reports/")
+    top = ("msviper_gym/", "tests/", "benchmarks/", "envs/", "experts/", "plugins/", "reports/",
+           "specs/")
     missing = []
     for page, text in _pages().items():
         for span in sorted(_code_spans(text)):
