@@ -25,6 +25,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from msviper_gym.cli._types import non_negative_int
 from msviper_gym.errors import MsviperError
 
@@ -49,9 +51,11 @@ def _load_tree(path: str) -> Any:
         raise VerifyFileError(f"cannot read {path}: {exc.strerror or exc}") from exc
 
 
-def _fmt_box(narrowed: dict[str, list[float]], limit: int = 6) -> str:
+def _fmt_box(narrowed: dict[str, list[float]], first: set[str], limit: int = 6) -> str:
+    """The sub-box, the features the region constrains first."""
     parts = []
-    for name, (lo, hi) in list(narrowed.items())[:limit]:
+    order = sorted(narrowed.items(), key=lambda kv: kv[0] not in first)
+    for name, (lo, hi) in order[:limit]:
         if lo == hi:
             parts.append(f"{name}={lo:g}")
         else:
@@ -99,7 +103,11 @@ def _run(args: argparse.Namespace) -> int:
             f"{args.tree}: {len(result.results)} properties on {len(result.boxes)} leaves — "
             f"{c['holds']} hold, {c['violated']} violated, {c['unknown']} unknown"
         )
+        names = compiled.layout.names
         for r in result:
+            cp = compiled.get(r.name)
+            first = {names[i] for i in cp.features.tolist()}
+            first |= {names[i] for i in np.flatnonzero(np.any(cp.A != 0, axis=0))}
             extra = ""
             if r.status == "violated":
                 extra = f": {len(r.violating)} of {r.meeting} leaves meeting the region break it"
@@ -110,7 +118,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  {r.status.upper():8} {r.name} [{r.backend}]{extra}")
             for v in r.violations[:n_w]:
                 print(f"           leaf {v.leaf} ({v.action_name}) where "
-                      f"{_fmt_box(v.narrowed(dom))}")
+                      f"{_fmt_box(v.narrowed(dom), first)}")
         if pictures:
             print(f"wrote {len(pictures)} witness pictures to {args.witness_dir}")
     return 0 if result.all_hold else 1
