@@ -7,6 +7,12 @@ import json
 from typing import Any
 
 from msviper_gym.actions import ACTION_SETS
+from msviper_gym.cli._types import non_negative_int, positive_int
+from msviper_gym.errors import MsviperError
+
+
+class CliTrainError(MsviperError, ValueError):
+    """Bad command-line input for ``msviper train``."""
 
 
 def _budgets(text: str) -> int | list[int] | dict[str, int]:
@@ -55,9 +61,14 @@ def register(subparsers: Any) -> None:
         "(default: the scenario file's [curriculum] timesteps)",
     )
     parser.add_argument("--stages", default=None, help="comma-separated stage order (default: the curriculum)")
-    parser.add_argument("--n-envs", type=int, default=8, help="parallel envs (default 8)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--eval-episodes", type=int, default=100, help="end-of-stage evaluation episodes")
+    parser.add_argument("--n-envs", type=positive_int, default=8, help="parallel envs (default 8)")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument(
+        "--eval-episodes", type=positive_int, default=100, help="end-of-stage evaluation episodes"
+    )
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace an expert.zip already in --out"
+    )
     parser.add_argument(
         "--action-set", choices=list(ACTION_SETS), default=None,
         help="the env's action table (default: the env's, expanded)",
@@ -73,8 +84,18 @@ def register(subparsers: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from msviper_gym.training import curriculum_stages, default_budgets, train_expert
 
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliTrainError(f"--out {args.out}: is a file; expected an output directory")
+    if (out / "expert.zip").exists() and not args.overwrite:
+        raise CliTrainError(
+            f"--out {args.out} already holds an expert.zip; pass --overwrite to replace it, or "
+            "choose another directory"
+        )
     order = args.stages.split(",") if args.stages else None
     budgets = args.timesteps if args.timesteps is not None else default_budgets(args.env)
     stages = curriculum_stages(args.env, budgets, order=order)
