@@ -17,6 +17,9 @@ from msviper_gym._version import __version__
 
 __all__ = ["build_parser", "main"]
 
+#: Longest error line the CLI prints (longer messages are cut, their length said).
+_MAX_MESSAGE = 2000
+
 # Command group -> module that registers it.
 _COMMANDS: dict[str, str] = {
     "envs": "msviper_gym.cli.envs",
@@ -65,6 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if len(message) > _MAX_MESSAGE:  # a huge value pasted into a message: keep one line
+            message = f"{message[:_MAX_MESSAGE]}... ({len(message)} chars)"
         print(f"msviper: error: {message} (run with --debug for the traceback)", file=sys.stderr)
         return 1
 

@@ -382,3 +382,25 @@ def test_fix_and_envs_show_check_their_output_before_the_work(
     assert code == 1 and "is a folder" in one_error_line(err)
     code, _, err = run(capsys, "envs", "show", "MSViper/Indoor-v0", "-o", str(out.with_suffix(".gif")))
     assert code == 1 and "does not exist" in one_error_line(err)
+
+
+def test_error_lines_are_capped(
+    good: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from msviper_gym.cli import tree as cli_tree
+    from msviper_gym.errors import MsviperError
+
+    data = json.loads(good.read_text())
+    data["metadata"] = {"k" * 20_000: float("nan")}
+    bad = tmp_path / "long_key.json"
+    bad.write_text(json.dumps(data).replace("NaN", "1e999"))
+    code, _, err = run(capsys, "tree", "validate", str(bad))
+    assert code == 1 and len(one_error_line(err)) < 600
+
+    def huge(path: str):
+        raise MsviperError("v" * 1_500_000)
+
+    monkeypatch.setattr(cli_tree, "_load", huge)
+    code, _, err = run(capsys, "tree", "validate", str(good))
+    line = one_error_line(err)
+    assert code == 1 and len(line) < 2200 and "(1500000 chars)" in line
