@@ -72,3 +72,18 @@ def test_write_frames_leaves_nothing_on_failure(tmp_path: Path) -> None:
     with pytest.raises(CliEnvsError, match="does not exist"):
         write_frames([np.zeros((4, 4, 3), np.uint8)], tmp_path / "missing" / "x.png")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_show_policy_does_not_unpickle_an_expert(tmp_path: Path) -> None:
+    """A payload in the expert's pickled entries does not run (issue 14); the shipped expert
+    still drives the episode."""
+    from msviper_gym.resources import expert_path
+    from tests.test_experts import _with_payload
+
+    marker = tmp_path / "marker"
+    hostile = _with_payload(Path(expert_path("indoor")), tmp_path / "hostile.zip", marker)
+    out = tmp_path / "episode.png"
+    argv = ["envs", "show", "MSViper/Indoor-v0", "--policy", str(hostile), "--steps", "6",
+            "--size", "64", "-o", str(out)]  # fmt: skip
+    assert main(argv) == 0 and out.exists()
+    assert not marker.exists()
