@@ -113,8 +113,9 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
     ``Discrete(15)``: the paper's "Expanded Action Space 2" (:data:`~msviper_gym.actions.
     EXPANDED_ACTIONS`), each a (linear, angular) pair of fractions of 1.0 m/s and 1.0 rad/s
     (``[robot].max_linear``, ``max_angular``). The command becomes a differential drive:
-    left/right wheel speeds ``(v ∓ skid · ω · track / 2) / r`` (the Husky skid-steers, so
-    ``skid = 1.6``), each wheel a velocity motor of at most 40 N·m. The robot executes what the
+    left/right wheel speeds ``(v ∓ skid · ω · track / 2) / r`` (the Husky skid-steers:
+    ``skid = 1.35``, and while turning a wheel grips along its axle with a tenth of its
+    friction), each wheel a velocity motor of at most 40 N·m. The robot executes what the
     terrain lets it: ``info["executed_velocity"]`` is the measured (v, ω).
 
     ## Observation Space
@@ -153,9 +154,10 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
     Termination, at most one reason per episode, in this order of precedence:
 
     * ``info["physics_fault"]``: the physics gave NaN, or a base speed above 20 m/s or a rate
-      above 50 rad/s. The step returns the last valid observation (never NaN) and the episode
-      ends; reset to go on. (During ``reset`` the same fault raises
-      :class:`TerrainPhysicsError`.)
+      above 50 rad/s. The step returns the last valid observation (never NaN), warns, and the
+      episode ends; the next ``reset`` rebuilds the pybullet world in a fresh client (NaN can
+      poison Bullet's broadphase). During ``reset`` the same fault raises
+      :class:`TerrainPhysicsError`.
     * ``info["flipped"]``: ``|roll|`` or ``|pitch|`` above 60°, or the robot upside down.
     * ``info["off_terrain"]``: the robot centre within 1 m of the terrain's edge.
     * ``info["is_success"]``: the robot centre within ``goal_radius`` (0.5 m) of the goal.
@@ -246,6 +248,7 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._obs = np.zeros(len(self.feature_layout), dtype=np.float32)
         self._rates = np.zeros((self._term.imu_history, 2))
         self._started = False
+        self._broken = False
 
     # ------------------------------------------------------------------ properties
     @property
@@ -320,6 +323,10 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
                     raise UnknownOptionError(unknown_name_message("reset option", key, _RESET_OPTIONS, expected="some of"))
             if options.get("scenario") is not None:
                 self._scenario = self.scenarios.get(options["scenario"]).name
+        if self._broken:  # NaN may poison Bullet's broadphase: start from a fresh client
+            self.world.close()
+            self.world = HuskyWorld(self.scenarios.robot, self._physics)
+            self._broken = False
         scenario = self.scenarios.get(self._scenario)
         rng = self.np_random
         self.heightfield = sample_heightfield(scenario, rng)
@@ -379,6 +386,7 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._steps += 1
         if self._fault(state):
             self._started = False
+            self._broken = True
             gym.logger.warn(
                 f"TerrainEnv: the physics broke at step {self._steps} (NaN or a speed beyond "
                 f"[physics] limits); the episode ends with info['physics_fault']"

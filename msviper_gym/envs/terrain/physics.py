@@ -51,24 +51,20 @@ _TERRAIN_GROUP, _ROBOT_GROUP = 1, 2
 
 @contextmanager
 def _quiet_stdout() -> Iterator[None]:
-    """Silence the C library's writes to file descriptor 1 (where it is one) for a while."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # a replaced sys.stdout (e.g. a notebook)
-        fd = 1
-    try:
-        saved = os.dup(fd)
-    except OSError:
-        yield
-        return
+    """Silence the C library's writes to file descriptors 1 and 2 for a while."""
+    saved: list[tuple[int, int]] = []
     try:
         sys.stdout.flush()
+        sys.stderr.flush()
         with open(os.devnull, "wb") as null:
-            os.dup2(null.fileno(), fd)
+            for fd in (1, 2):
+                saved.append((fd, os.dup(fd)))
+                os.dup2(null.fileno(), fd)
         yield
     finally:
-        os.dup2(saved, fd)
-        os.close(saved)
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
 
 
 @lru_cache(maxsize=8)
@@ -157,7 +153,7 @@ class HuskyWorld:
             numSubSteps=0,
             deterministicOverlappingPairs=1,
         )
-        with _quiet_stdout():  # Bullet's URDF importer prints its link merging to fd 1
+        with _quiet_stdout():  # Bullet's URDF importer prints its link merging and warnings
             self.robot = c.loadURDF(
                 robot_urdf(robot.urdf, robot.wheel_collision), [0.0, 0.0, 1.0],
                 flags=pybullet.URDF_MERGE_FIXED_LINKS | pybullet.URDF_USE_IMPLICIT_CYLINDER,
@@ -168,9 +164,13 @@ class HuskyWorld:
             c.setCollisionFilterGroupMask(self.robot, link, _ROBOT_GROUP, _TERRAIN_GROUP)
         for j in self.wheels:
             c.changeDynamics(self.robot, j, lateralFriction=robot.friction)
+        self._turning = False
         # how far the wheels reach below the base frame (the base origin's height at rest)
-        lowest = min(c.getAABB(self.robot, link)[0][2] for link in range(-1, c.getNumJoints(self.robot)))
-        self.ground_offset = 1.0 - lowest
+        # (the base position pybullet reports is the base's centre of mass)
+        lowest = min(
+            c.getLinkState(self.robot, j, computeForwardKinematics=True)[4][2] for j in self.wheels
+        ) - robot.wheel_radius
+        self.ground_offset = c.getBasePositionAndOrientation(self.robot)[0][2] - lowest
         self._terrain: int | None = None
         self._shape: int | None = None
         self._shape_n = -1
@@ -244,8 +244,17 @@ class HuskyWorld:
 
     # ------------------------------------------------------------------ stepping
     def drive(self, linear: float, angular: float) -> None:
-        """Command (v, ω): wheel speeds ``(v ∓ skid · ω · track / 2) / radius`` (left, right)."""
+        """Command (v, ω): wheel speeds ``(v ∓ skid · ω · track / 2) / radius`` (left, right);
+        while ``ω ≠ 0`` the wheels grip along their axles with ``axle_friction`` × friction."""
         r = self.robot_config
+        turning = angular != 0.0
+        if turning != self._turning:
+            # a turning skid-steer's tyres scrub sideways: less grip along the axle (the wheel
+            # frame's y axis) while the command turns, full grip when it drives straight or stops
+            axle = r.axle_friction if turning else 1.0
+            for j in self.wheels:
+                self.client.changeDynamics(self.robot, j, anisotropicFriction=[1.0, axle, 1.0])
+            self._turning = turning
         speeds = (linear - _WHEEL_SIDE * (r.skid * angular * r.track / 2.0)) / r.wheel_radius
         self.client.setJointMotorControlArray(
             self.robot, self.wheels, pybullet.VELOCITY_CONTROL,

@@ -191,7 +191,10 @@ class RobotConfig:
 
     An action's (linear, angular) fractions scale ``max_linear`` (m/s) and ``max_angular``
     (rad/s); the commanded (v, ω) becomes wheel speeds ``(v ∓ skid · ω · track / 2) / radius``
-    (left, right), each wheel's velocity motor limited to ``max_wheel_torque``.
+    (left, right), each wheel's velocity motor limited to ``max_wheel_torque``. While the
+    command turns, a wheel's grip along its axle is ``axle_friction`` × ``friction``
+    (anisotropic friction), so that the skid-steer turns by scrubbing sideways as the real one
+    does; driving straight or stopped, it grips fully (and does not slide down a side slope).
     """
 
     urdf: str = "husky/husky.urdf"
@@ -200,9 +203,10 @@ class RobotConfig:
     max_angular: float = 1.0
     wheel_radius: float = 0.17775
     track: float = 0.5708
-    skid: float = 1.6
+    skid: float = 1.35
     max_wheel_torque: float = 40.0
     friction: float = 1.0
+    axle_friction: float = 0.1
     spawn_clearance: float = 0.05
 
 
@@ -471,7 +475,7 @@ _SHARED: dict[str, tuple[type, dict[str, Checker]]] = {
     "robot": (RobotConfig, {
         "urdf": _str, "wheel_collision": _choice("sphere", "cylinder"), "max_linear": _positive(), "max_angular": _positive(),
         "wheel_radius": _positive(), "track": _positive(), "skid": _positive(),
-        "max_wheel_torque": _positive(), "friction": _positive(), "spawn_clearance": _float(0.0),
+        "max_wheel_torque": _positive(), "friction": _positive(), "axle_friction": _positive(1.0), "spawn_clearance": _float(0.0),
     }),
     "physics": (PhysicsConfig, {
         "control_dt": _positive(), "physics_dt": _positive(), "solver_iterations": _int(1),

@@ -1,0 +1,38 @@
+"""The terrain env in worker processes (Gymnasium's AsyncVectorEnv) and in-process."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import msviper_gym  # noqa: F401
+from msviper_gym.envs.terrain import TerrainEnv, TerrainOptionsError, make_terrain_vector_env
+
+
+@pytest.mark.parametrize("asynchronous", [True, False])
+def test_vector_envs_match_single_envs(asynchronous: bool) -> None:
+    vec = make_terrain_vector_env(2, asynchronous=asynchronous, scenario="bumps")
+    assert vec.single_observation_space.shape == (63,)
+    obs, _ = vec.reset(seed=[3, 4])
+    steps = [vec.step(np.array([2, 4]))[0] for _ in range(5)]
+    vec.close()
+    for i, (seed, action) in enumerate(((3, 2), (4, 4))):
+        env = TerrainEnv("bumps")
+        single = [env.reset(seed=seed)[0]] + [env.step(action)[0] for _ in range(5)]
+        env.close()
+        for batch, one in zip([obs, *steps], single, strict=True):
+            assert np.array_equal(batch[i], one)
+
+
+def test_make_vec_uses_the_vector_entry_point() -> None:
+    vec = gym.make_vec("MSViper/Terrain-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    assert isinstance(vec, gym.vector.AsyncVectorEnv)
+    obs, info = vec.reset(seed=0)
+    assert obs.shape == (2, 63) and "vibration" in info
+    vec.close()
+
+
+def test_bad_num_envs() -> None:
+    with pytest.raises(TerrainOptionsError, match="num_envs"):
+        make_terrain_vector_env(0)
