@@ -49,25 +49,51 @@ COMMAND = "python -m msviper_gym.verify.study --out reports/verification"
 _TREE_DIRS = ("reports/table1/trees", "reports/table1_depth16/trees", "reports/table2/trees")
 
 
-def _load(path: Path) -> DecisionTree:
+def _load(path: Path | tuple[Path, str]) -> DecisionTree:
+    """A tree file, or ``(root, "git:PATH")``: the file as committed at ``HEAD``."""
+    if isinstance(path, tuple):
+        import subprocess
+
+        root, spec = path
+        data = subprocess.run(["git", "-C", str(root), "show", f"HEAD:{spec[4:]}"],
+                              check=True, capture_output=True).stdout
+        if spec.endswith(".gz"):
+            data = gzip.decompress(data)
+        return DecisionTree.from_dict(json.loads(data.decode("utf-8")))
     if path.suffix == ".gz":
         with gzip.open(path, "rt", encoding="utf-8") as fh:
             return DecisionTree.from_dict(json.load(fh))
     return DecisionTree.load(path)
 
 
-def _trees(root: Path) -> list[tuple[str, str, Path]]:
-    """``(group, name, path)`` of every committed tree file."""
+def _is_tree(name: str) -> bool:
+    return name.endswith(".json") or name.endswith(".json.gz")
+
+
+def _trees(root: Path) -> list[tuple[str, str, str]]:
+    """``(group, name, file)`` of every committed tree: the working tree's files, or, for a
+    folder missing or empty there (being regenerated), the files committed at ``HEAD``
+    (``git:PATH``)."""
+    import subprocess
+
     out = []
     for d in _TREE_DIRS:
         folder = root / d
-        if not folder.is_dir():
-            continue
-        for p in sorted(folder.iterdir()):
-            if p.name.endswith(".json") or p.name.endswith(".json.gz"):
-                name = p.name.removesuffix(".gz").removesuffix(".json")
-                out.append((d.split("/")[1], name, p))
+        files = []
+        if folder.is_dir():
+            files = [str(p.relative_to(root)) for p in sorted(folder.iterdir()) if _is_tree(p.name)]
+        if not files:
+            ls = subprocess.run(["git", "-C", str(root), "ls-tree", "--name-only", f"HEAD:{d}"],
+                                capture_output=True, text=True)
+            files = [f"git:{d}/{n}" for n in sorted(ls.stdout.split()) if _is_tree(n)]
+        for f in files:
+            name = f.rsplit("/", 1)[-1].removesuffix(".gz").removesuffix(".json")
+            out.append((d.split("/")[1], name, f))
     return out
+
+
+def _open(root: Path, file: str) -> DecisionTree:
+    return _load((root, file)) if file.startswith("git:") else _load(root / file)
 
 
 def _method(name: str) -> tuple[int | None, str]:
@@ -108,13 +134,18 @@ def run_study(
     spec = load_spec(spec_path)
     rows: list[dict[str, Any]] = []
     repaired: dict[str, DecisionTree] = {}
-    for group, name, path in _trees(root):
-        tree = _load(path)
+    originals: dict[str, DecisionTree] = {}
+    for group, name, file in _trees(root):
+        try:
+            tree = _open(root, file)
+        except (OSError, ValueError) as exc:  # a file removed or rewritten meanwhile
+            log(f"{group}/{name}: skipped, cannot read {file}: {exc}")
+            continue
         compiled = compile_for_tree(tree, spec)
         t0 = time.perf_counter()
         res = verify(tree, compiled, max_witnesses=1)
         row: dict[str, Any] = {
-            "group": group, "tree": name, "file": str(path.relative_to(root)),
+            "group": group, "tree": name, "file": file,
             "leaves": tree.n_leaves, "nodes": tree.n_nodes, "verify_s": time.perf_counter() - t0,
             "properties": {
                 r.name: {"status": r.status, "violating": len(r.violating), "meeting": r.meeting,
@@ -131,31 +162,35 @@ def run_study(
                 "all_hold_after": rep.after.all_hold, "seconds": time.perf_counter() - t0,
             }
             repaired[name] = fixed
+            originals[name] = tree
         log(f"{group}/{name}: {res.counts()}" + (
             f", repaired with N+={row['repair']['n_plus']}" if "repair" in row else ""))
         rows.append(row)
+        _checkpoint(out, rows)
     # held-out crowd episodes, before and after the repair
     for row in rows:
         if row["tree"] in repaired and row["group"] in repair_groups:
             seed, _ = _method(row["tree"])
-            tree = _load(root / row["file"])
+            tree = originals[row["tree"]]
             row["crowd_before"] = _metrics(tree, episodes, seed or 0)
             row["crowd_after"] = _metrics(repaired[row["tree"]], episodes, seed or 0)
             log(f"crowd {row['tree']}: success {row['crowd_before']['success_rate']} -> "
                 f"{row['crowd_after']['success_rate']}, collisions "
                 f"{row['crowd_before']['collision_rate']} -> {row['crowd_after']['collision_rate']}")
+            _checkpoint(out, rows)
     # robustness on states visited by the first MSVIPER tree
     robust: dict[str, Any] = {}
     table1 = [r for r in rows if r["group"] == "table1"]
     source = next((r for r in table1 if _method(r["tree"])[1] == "msviper"),
                   table1[0] if table1 else None)
     if source is not None and robustness_episodes > 0:
-        X = _states(_load(root / source["file"]), robustness_episodes, 0)
+        X = _states(originals.get(source["tree"]) or _open(root, source["file"]),
+                    robustness_episodes, 0)
         summaries = {}
         for r in table1:
             if _method(r["tree"])[0] != 0:
                 continue
-            s = certify_states(_load(root / r["file"]), X)
+            s = certify_states(originals.get(r["tree"]) or _open(root, r["file"]), X)
             summaries[r["tree"]] = s
             robust[r["tree"]] = s.to_dict()
             if r["tree"] in repaired:
@@ -179,7 +214,15 @@ def run_study(
     (out / "results.json").write_text(json.dumps(_clean(results), indent=2) + "\n",
                                       encoding="utf-8")
     (out / "README.md").write_text(_markdown(results), encoding="utf-8")
+    (out / "partial.json").unlink(missing_ok=True)
     return results
+
+
+def _checkpoint(out: Path, rows: list[dict[str, Any]]) -> None:
+    """The rows so far, so that an interrupted run leaves what it measured."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "partial.json").write_text(json.dumps(_clean(rows), indent=2) + "\n",
+                                      encoding="utf-8")
 
 
 def _clean(v: Any) -> Any:
