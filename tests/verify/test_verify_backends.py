@@ -4,6 +4,7 @@ linear constraints the LP backend is sound against brute force and its witnesses
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from verify_cases import (
@@ -25,6 +26,7 @@ def _compile(tree, text):
     return compile_spec(parse_spec(text), tree.layout, EXPANDED_ACTIONS, tree.action_names)
 
 
+@pytest.mark.slow
 @settings(max_examples=40)
 @given(st.integers(0, 10**6), st.integers(0, 10**6))
 def test_both_backends_find_the_same_leaves(tree_seed: int, prop_seed: int) -> None:
@@ -43,6 +45,7 @@ def test_both_backends_find_the_same_leaves(tree_seed: int, prop_seed: int) -> N
     assert check_witnesses(tree, cp, compiled.domain, lp.violations).all()
 
 
+@pytest.mark.slow
 @settings(max_examples=40)
 @given(st.integers(0, 10**6), st.integers(0, 10**6))
 def test_linear_properties_are_sound_and_witnessed(tree_seed: int, prop_seed: int) -> None:

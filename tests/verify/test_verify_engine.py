@@ -61,6 +61,7 @@ def test_a_hand_built_tree_is_decided_exactly() -> None:
     assert not result.all_hold
 
 
+@pytest.mark.slow
 @settings(max_examples=60)
 @given(st.integers(0, 10**6), st.integers(0, 10**6))
 def test_the_box_engine_finds_exactly_the_violating_leaves(tree_seed: int, prop_seed: int) -> None:
@@ -80,6 +81,7 @@ def test_the_box_engine_finds_exactly_the_violating_leaves(tree_seed: int, prop_
         assert np.all(v.lower <= v.witness) and np.all(v.witness <= v.upper)
 
 
+@pytest.mark.slow
 def test_every_witness_on_a_committed_tree_is_checked() -> None:
     tree = DecisionTree.load(ROOT / "reports" / "table1" / "trees" / "seed0-bc.json")
     result = verify(tree, load_spec(SPEC))
@@ -119,6 +121,7 @@ def test_max_witnesses_lists_every_leaf_but_builds_few() -> None:
     assert len(res.violating) == res.n_leaves and len(res.violations) == 2  # reachable leaves
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["bc", "msviper"])
 def test_the_shipped_spec_compiles_for_the_committed_trees(method: str) -> None:
     tree = DecisionTree.load(ROOT / "reports" / "table1" / "trees" / f"seed1-{method}.json")

@@ -46,6 +46,7 @@ def test_the_closest_allowed_action_rule() -> None:
         closest_action(0, np.zeros(table.n, dtype=bool), table)
 
 
+@pytest.mark.slow
 @settings(max_examples=30)
 @given(st.integers(0, 10**6), st.integers(0, 10**6), st.integers(0, 10**6))
 def test_repair_proves_every_property_and_keeps_the_rest(t: int, p1: int, p2: int) -> None:

@@ -29,6 +29,7 @@ def _random_states(seed: int, n: int) -> np.ndarray:
     return X
 
 
+@pytest.mark.slow
 @settings(max_examples=30)
 @given(st.integers(0, 10**6))
 def test_certificates_are_exact(seed: int) -> None:
