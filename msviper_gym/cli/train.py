@@ -41,6 +41,17 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    """An integer >= 1 (a thread count)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
 def register(subparsers: Any) -> None:
     """Add ``msviper train``."""
     parser = subparsers.add_parser(
@@ -79,6 +90,13 @@ def register(subparsers: Any) -> None:
         default=None,
         help="PPO entropy coefficient (default 0.01; 0 gives a sharper, more decisive expert)",
     )
+    parser.add_argument(
+        "--torch-threads",
+        type=_positive_int,
+        default=None,
+        help="torch threads during training (default: torch's own; 1 avoids thrashing on a "
+        "machine whose cores are busy)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(func=_run)
 
@@ -110,6 +128,7 @@ def _run(args: argparse.Namespace) -> int:
         env_kwargs=env_kwargs,
         ppo_kwargs={"ent_coef": args.ent_coef} if args.ent_coef is not None else None,
         progress=not args.no_progress,
+        torch_threads=args.torch_threads,
     )
     for stage in result.manifest["stages"]:
         summary = stage["evaluation"]
