@@ -58,9 +58,10 @@ def _rss_bytes() -> int:
     return pages * os.sysconf("SC_PAGE_SIZE")
 
 
-def single_env_rate(steps: int, repeats: int = 3, seed: int = 0) -> tuple[list[float], int]:
+def single_env_rate(steps: int, repeats: int = 3, seed: int = 0, *, env_id: str = ENV_ID,
+                    scenario: str = SCENARIO) -> tuple[list[float], int]:
     """Steps per second of one features env under random actions, per repeat; resets run."""
-    env = gym.make(ENV_ID, scenario=SCENARIO)
+    env = gym.make(env_id, scenario=scenario)
     n = env.action_space.n
     actions = np.random.default_rng(seed).integers(0, n, size=steps).tolist()
     env.reset(seed=seed)
@@ -85,10 +86,11 @@ def single_env_rate(steps: int, repeats: int = 3, seed: int = 0) -> tuple[list[f
 
 
 def batched_rate(steps: int, repeats: int = 3, num_envs: int = BATCH,
-                 seed: int = 0) -> tuple[list[float], int]:
+                 seed: int = 0, *, env_id: str = ENV_ID,
+                 scenario: str = SCENARIO) -> tuple[list[float], int]:
     """Env-steps per second of the batched features env, per repeat; episodes ended."""
-    venv = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                        scenario=SCENARIO)
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        scenario=scenario)
     actions = np.random.default_rng(seed).integers(0, 15, size=(steps, num_envs))
     venv.reset(seed=seed)
     for a in actions[: min(50, steps)]:

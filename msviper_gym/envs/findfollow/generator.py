@@ -7,9 +7,9 @@ so a seed fixes the warehouse. One attempt builds, in order:
    ``split_jitter`` of a room side;
 2. **doors**: a random spanning tree of the room grid gets one door per tree edge (so every
    room is reachable), every other shared wall a door with probability ``extra_doors``; an inner
-   wall is one or two boxes ``wall_thickness`` thick (one-sided faces: the same segments as the
-   indoor env's boxes, so lidar, detector and social force see them alike); a door keeps
-   ``door_margin`` from the room corners;
+   wall is one or two two-sided segments (the indoor env's thin walls, so lidar, detector and
+   social force see them from both rooms; drawn ``wall_thickness`` thick), the door the gap
+   between them, ``door_margin`` from the room corners;
 3. **shelves**: each room but the start room holds, with probability ``shelf_rooms``, parallel
    shelves along its longer side with ``aisle_width`` between them and ``shelf_margin`` free
    around them;
@@ -22,8 +22,9 @@ so a seed fixes the warehouse. One attempt builds, in order:
    waypoint on each side; **workers** (``workers``) get routes the same way;
 6. **boxes**: ``boxes`` per room, randomly rotated, never within ``door_keepout`` of a door,
    on a route or near the robot's start;
-7. **the connectivity check**: a grid flood fill at the robot's clearance from its start must
-   reach every door and every waypoint of the person's route.
+7. **the connectivity check**: a grid flood fill (0.1 m cells whose centres keep the robot's
+   radius from every segment) from the robot's start must reach every door and every waypoint
+   of the person's route.
 
 An attempt that fails (a route with no clear legs, a disconnected grid) is redrawn from the
 same generator; after ``warehouse.tries`` attempts :class:`GenerationError` is raised, never a
@@ -34,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -134,35 +136,45 @@ class WarehouseLayout:
 
 
 @njit(cache=True)
-def _clearance(x: float, y: float, segs: NDArray[np.float64], n: int) -> float:
-    """Distance from (x, y) to the nearest of the first ``n`` segments."""
-    best = math.inf
+def _near(x: float, y: float, tol: float, rows: NDArray[np.float64], n: int) -> bool:
+    """(x, y) lies closer than ``tol`` to one of the first ``n`` rows ``(ax, ay, bx, by, ...)``
+    (segments or route legs); rows whose bounding box is farther are skipped unmeasured."""
     for k in range(n):
-        d = _seg_dist(x, y, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3])
-        if d < best:
-            best = d
-    return best
+        ax, ay, bx, by = rows[k, 0], rows[k, 1], rows[k, 2], rows[k, 3]
+        if (x < min(ax, bx) - tol or x > max(ax, bx) + tol
+                or y < min(ay, by) - tol or y > max(ay, by) + tol):
+            continue
+        if _seg_dist(x, y, ax, ay, bx, by) < tol:
+            return True
+    return False
 
 
 @njit(cache=True)
 def _leg_clear(ax: float, ay: float, bx: float, by: float, tol: float,
                segs: NDArray[np.float64], n: int) -> bool:
     """The segment a-b keeps ``tol`` from (and never crosses) the first ``n`` segments."""
+    lo_x = min(ax, bx) - tol
+    hi_x = max(ax, bx) + tol
+    lo_y = min(ay, by) - tol
+    hi_y = max(ay, by) + tol
     for k in range(n):
-        if _segs_close(ax, ay, bx, by, segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3], tol):
+        cx, cy, dx, dy = segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]
+        if max(cx, dx) < lo_x or min(cx, dx) > hi_x or max(cy, dy) < lo_y or min(cy, dy) > hi_y:
+            continue  # bounding boxes farther apart than tol: neither crossing nor close
+        if _segs_close(ax, ay, bx, by, cx, cy, dx, dy, tol):
             return False
     return True
 
 
 @njit(cache=True)
-def _legs_distance(x: float, y: float, legs: NDArray[np.float64], n: int) -> float:
-    """Distance from (x, y) to the nearest of the first ``n`` route legs ``(ax, ay, bx, by)``."""
-    best = math.inf
-    for k in range(n):
-        d = _seg_dist(x, y, legs[k, 0], legs[k, 1], legs[k, 2], legs[k, 3])
-        if d < best:
-            best = d
-    return best
+def _route_clear(route: NDArray[np.float64], tol: float, segs: NDArray[np.float64], n: int) -> bool:
+    """Every leg of the looping ``route`` keeps ``tol`` from the first ``n`` segments."""
+    m = route.shape[0]
+    for j in range(m):
+        k = (j + 1) % m
+        if not _leg_clear(route[j, 0], route[j, 1], route[k, 0], route[k, 1], tol, segs, n):
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -174,7 +186,7 @@ def _free_point(u: NDArray[np.float64], x0: float, y0: float, x1: float, y1: flo
     for k in range(u.shape[0]):
         x = x0 + u[k, 0] * (x1 - x0)
         y = y0 + u[k, 1] * (y1 - y0)
-        if _clearance(x, y, segs, n) < rad + 0.2:
+        if _near(x, y, rad + 0.2, segs, n):
             continue
         ok = True
         for e in range(ends.shape[0]):
@@ -224,11 +236,11 @@ def _place_boxes(u: NDArray[np.float64], counts: NDArray[np.int64], rooms: NDArr
                         break
                 if not ok:
                     continue
-                if _legs_distance(x, y, legs, legs.shape[0]) < ext + cfg[4]:
+                if _near(x, y, ext + cfg[4], legs, legs.shape[0]):
                     continue
                 if math.hypot(x - cfg[5], y - cfg[6]) < ext + cfg[7]:
                     continue
-                if _clearance(x, y, segs[n_fixed:], ns - n_fixed) < ext + 0.05:
+                if _near(x, y, ext + 0.05, segs[n_fixed:], ns - n_fixed):
                     continue
                 for d in range(nd):
                     if math.hypot(x - disc[d, 0], y - disc[d, 1]) < ext + disc[d, 2] + 0.05:
@@ -251,56 +263,85 @@ def reachable_cells(segs: NDArray[np.float64], n: int, width: float, height: flo
                     targets: NDArray[np.float64]) -> NDArray[np.bool_]:
     """Which ``targets`` a disc of ``radius`` can reach from ``start`` (grid flood fill).
 
-    Cells are ``cell`` wide; a cell is free when its centre is at least ``radius + cell / 2``
-    from every segment, so the disc fits anywhere on a 4-connected path of free cells.
+    Cells are ``cell`` wide; a cell is free when its centre keeps ``radius`` from every
+    segment, and the disc moves between 4-connected free cells.
     """
     nx = int(np.ceil(width / cell))
     ny = int(np.ceil(height / cell))
-    occ = np.zeros((ny, nx), dtype=np.bool_)
-    reach = radius + 0.5 * cell
+    # 0 free, 1 blocked, 2 reached
+    state = np.zeros(ny * nx, dtype=np.uint8)
+    r2 = radius * radius
     for k in range(n):
         ax, ay, bx, by = segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]
-        i0 = max(0, int((min(ax, bx) - reach) / cell))
-        i1 = min(nx - 1, int((max(ax, bx) + reach) / cell) + 1)
-        j0 = max(0, int((min(ay, by) - reach) / cell))
-        j1 = min(ny - 1, int((max(ay, by) + reach) / cell) + 1)
+        ex = bx - ax
+        ey = by - ay
+        len2 = ex * ex + ey * ey
+        i0 = max(0, int((min(ax, bx) - radius) / cell))
+        i1 = min(nx - 1, int((max(ax, bx) + radius) / cell) + 1)
+        j0 = max(0, int((min(ay, by) - radius) / cell))
+        j1 = min(ny - 1, int((max(ay, by) + radius) / cell) + 1)
         for j in range(j0, j1 + 1):
-            cy = (j + 0.5) * cell
+            cy = (j + 0.5) * cell - ay
+            row = j * nx
             for i in range(i0, i1 + 1):
-                if not occ[j, i] and _seg_dist((i + 0.5) * cell, cy, ax, ay, bx, by) < reach:
-                    occ[j, i] = True
-    seen = np.zeros((ny, nx), dtype=np.bool_)
+                if state[row + i]:
+                    continue
+                cx = (i + 0.5) * cell - ax
+                f = 0.0
+                if len2 > 0.0:
+                    f = min(1.0, max(0.0, (cx * ex + cy * ey) / len2))
+                dx = cx - f * ex
+                dy = cy - f * ey
+                if dx * dx + dy * dy < r2:
+                    state[row + i] = 1
     out = np.zeros(targets.shape[0], dtype=np.bool_)
     si = min(nx - 1, max(0, int(start[0] / cell)))
     sj = min(ny - 1, max(0, int(start[1] / cell)))
-    if occ[sj, si]:
+    q0 = sj * nx + si
+    if state[q0]:
         return out
-    queue = np.empty(nx * ny, dtype=np.int64)
-    queue[0] = sj * nx + si
-    seen[sj, si] = True
+    queue = np.empty(nx * ny, dtype=np.int32)
+    queue[0] = q0
+    state[q0] = 2
     head = 0
     tail = 1
     while head < tail:
         q = queue[head]
         head += 1
-        j = q // nx
-        i = q - j * nx
-        for d in range(4):
-            ii = i + (1 if d == 0 else -1 if d == 1 else 0)
-            jj = j + (1 if d == 2 else -1 if d == 3 else 0)
-            if 0 <= ii < nx and 0 <= jj < ny and not seen[jj, ii] and not occ[jj, ii]:
-                seen[jj, ii] = True
-                queue[tail] = jj * nx + ii
-                tail += 1
+        i = q % nx
+        if i + 1 < nx and state[q + 1] == 0:
+            state[q + 1] = 2
+            queue[tail] = q + 1
+            tail += 1
+        if i > 0 and state[q - 1] == 0:
+            state[q - 1] = 2
+            queue[tail] = q - 1
+            tail += 1
+        if q + nx < nx * ny and state[q + nx] == 0:
+            state[q + nx] = 2
+            queue[tail] = q + nx
+            tail += 1
+        if q >= nx and state[q - nx] == 0:
+            state[q - nx] = 2
+            queue[tail] = q - nx
+            tail += 1
     for t in range(targets.shape[0]):
         ti = min(nx - 1, max(0, int(targets[t, 0] / cell)))
         tj = min(ny - 1, max(0, int(targets[t, 1] / cell)))
-        out[t] = seen[tj, ti]
+        out[t] = state[tj * nx + ti] == 2
     return out
 
 
 # ---------------------------------------------------------------------------------------------
 # The attempt.
+
+
+@lru_cache(maxsize=8)
+def _outer_walls(width: float, height: float) -> NDArray[np.float64]:
+    """The warehouse's outer walls (inward normals), built once per size."""
+    walls = room_segments(width, height)
+    walls.flags.writeable = False
+    return walls
 
 
 class _Segments:
@@ -371,7 +412,7 @@ class _Attempt:
                 a = parent[a]
             return a
 
-        self.segs.add(room_segments(width, height))
+        self.segs.add(_outer_walls(width, height))
         t = w.wall_thickness
         doors, door_rooms = [], []
         for k in rng.permutation(len(edges)):
@@ -391,15 +432,15 @@ class _Attempt:
                 normal = (1.0, 0.0) if vertical else (0.0, 1.0)
                 doors.append([cx, cy, dw, *normal])
                 door_rooms.append([a, b])
-            for p0, p1 in pieces:
-                length = p1 - p0
-                mid = (p0 + p1) / 2.0
-                if vertical:
-                    self.segs.box(at, mid, t, length)
-                else:
-                    self.segs.box(mid, at, length, t)
+            for p0, p1 in pieces:  # two-sided segments: thin walls, seen from both rooms
+                self.segs.add(np.array([[at, p0, at, p1, 0.0, 0.0] if vertical
+                                        else [p0, at, p1, at, 0.0, 0.0]]))
         self.doors = np.array(doors, dtype=np.float64).reshape(-1, 5)
         self.door_rooms = np.array(door_rooms, dtype=np.int64).reshape(-1, 2)
+        self.adjacent: list[list[tuple[int, int]]] = [[] for _ in range(rows * cols)]
+        for k, (a, b) in enumerate(door_rooms):
+            self.adjacent[a].append((k, b))
+            self.adjacent[b].append((k, a))
         self.n_walls = self.segs.n
 
     def _shelves(self, start_room: int) -> int:
@@ -431,13 +472,8 @@ class _Attempt:
 
     # -- routes ------------------------------------------------------------------------------
     def _neighbours(self, room: int) -> list[tuple[int, int]]:
-        out = []
-        for k, (a, b) in enumerate(self.door_rooms):
-            if a == room:
-                out.append((k, int(b)))
-            elif b == room:
-                out.append((k, int(a)))
-        return out
+        """``(door, other room)`` of every door of ``room``."""
+        return self.adjacent[room]
 
     def _door_point(self, door: int, room: int) -> tuple[float, float]:
         cx, cy, _, nx, ny = self.doors[door]
@@ -500,15 +536,13 @@ class _Attempt:
             fwd = points
             loop = fwd + fwd[-2:0:-1] if len(seq) > 1 else fwd
             route = np.array(loop, dtype=np.float64)
-            segs, n = self.segs.rows, self.segs.n
-            if all(_leg_clear(*route[j], *route[(j + 1) % len(route)], rad, segs, n)
-                   for j in range(len(route))):
+            if _route_clear(route, rad, self.segs.rows, self.segs.n):
                 return route
         return None
 
     @staticmethod
     def _legs(route: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.concatenate([route, np.roll(route, -1, axis=0)], axis=1)
+        return np.hstack((route, np.vstack((route[1:], route[:1]))))
 
     def _behind(self, route: NDArray[np.float64], prad: float) -> tuple | None:
         """The follow stage's start: the person on a leg, the robot ``start_gap`` behind."""
@@ -534,7 +568,7 @@ class _Attempt:
                 else:
                     x, y, left = bx, by, left - d
                     j = (j - 1) % m
-            if _clearance(x, y, segs, n) < r + 0.1:
+            if _near(x, y, r + 0.1, segs, n):
                 continue
             # straight-line distance in the band, and behind the walking direction (a route
             # walks back the way it came, so walking back from the person can overtake them)

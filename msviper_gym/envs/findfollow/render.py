@@ -57,13 +57,15 @@ _ROUTE = (230, 150, 150)
 _CONE = (245, 215, 60)
 
 
-def _boxes(canvas: _Canvas, segs: np.ndarray, color: tuple[int, int, int]) -> None:
+def _boxes(canvas: _Canvas, segs: np.ndarray, color: tuple[int, int, int],
+           thickness: float = 0.05) -> None:
+    """Boxes (closed loops of one-sided faces) filled, other segments as walls ``thickness`` m."""
     loops, rest = _closed_loops(segs)
     for quad in loops:
         canvas.polygon(quad, color)
     for k in rest:
         ax, ay, bx, by = segs[k, :4]
-        canvas.line(ax, ay, bx, by, _WALL, max(2.0, 0.05 * canvas.scale))
+        canvas.line(ax, ay, bx, by, _WALL, max(2.0, thickness * canvas.scale))
 
 
 def _cone(canvas: _Canvas, sim: FindFollowSimulation, i: int, half: float, reach: float,
@@ -99,7 +101,8 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
         canvas.polygon(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), _START_ROOM)
         n_walls = layout.n_walls
         n_shelf_rows = 4 * layout.n_shelves
-    _boxes(canvas, segs[:n_walls], _WALL)
+    thickness = sim.scenarios.get(sim.scenario_names[i]).warehouse.wall_thickness
+    _boxes(canvas, segs[:n_walls], _WALL, thickness)
     _boxes(canvas, segs[n_walls : n_walls + n_shelf_rows], _SHELF)
     _boxes(canvas, segs[n_walls + n_shelf_rows :], _OBSTACLE)
 

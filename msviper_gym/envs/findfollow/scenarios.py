@@ -95,7 +95,7 @@ class WarehouseConfig:
     shelf_depth: Range = (0.4, 0.6)
     aisle_width: Range = (1.0, 1.4)
     shelf_margin: float = 1.0
-    boxes: Count = (2, 4)
+    boxes: Count = (1, 3)
     box_size: Range = (0.3, 0.9)
     door_keepout: float = 1.0
     clearance: float = 0.4
