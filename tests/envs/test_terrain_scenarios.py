@@ -47,7 +47,7 @@ def test_packaged_file_defines_the_curriculum_and_stress_scenario() -> None:
     assert s.curriculum == ("flat", "slopes", "bumps", "rough")
     assert s.stress == ("washboard",)
     assert len(s.timesteps) == 4
-    assert s.physics.substeps == 2 and s.physics.control_dt == 0.1
+    assert s.physics.substeps == 4 and s.physics.control_dt == 0.1
     assert s.robot.urdf == "husky/husky.urdf"
     assert all(sc.description for sc in s.scenarios.values())
     assert load_scenarios() is load_scenarios("terrain") is load_scenarios(s)

@@ -176,9 +176,11 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
 
     ## Timing
 
-    One step is 0.1 s of simulated time: two 0.05 s Bullet steps with 10 solver iterations
-    (``[physics]``), chosen so that the Husky rests still on a slope and drives smoothly over the
-    rough scenarios while a step stays well under a millisecond of physics.
+    One step is 0.1 s of simulated time: four 0.025 s Bullet steps with 10 solver iterations
+    (``[physics]``). The Husky then rests still (V_b about 0) and its vibration driving over the
+    ``rough`` and ``washboard`` ground is within about a tenth of that with 0.0125 s steps, while
+    0.05 s steps overstate it by half on ``rough`` and 0.1 s steps make the robot jitter; a step
+    costs about a quarter of a millisecond of physics.
 
     ## Arguments
 
@@ -395,7 +397,7 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
             return self._obs.copy(), float(self._rewards.physics_fault), True, False, self._info(
                 prev, np.zeros(2), self._distance, physics_fault=True
             )
-        self._rates = np.roll(self._rates, 1, axis=0)
+        self._rates[1:] = self._rates[:-1].copy()
         self._rates[0] = state.body_rates[:2]
         distance, angle = self._goal_polar(state)
         self._path_length += float(np.linalg.norm(state.position[:2] - self._last_state.position[:2]))

@@ -39,7 +39,7 @@ from msviper_gym.envs.terrain.heightfield import Heightfield
 from msviper_gym.envs.terrain.scenarios import PhysicsConfig, RobotConfig
 from msviper_gym.errors import MsviperError
 
-__all__ = ["HEIGHT_BOUND", "HuskyState", "HuskyWorld", "PhysicsClosedError", "robot_urdf"]
+__all__ = ["HEIGHT_BOUND", "HuskyState", "HuskyWorld", "PhysicsClosedError", "quiet_c_output", "robot_urdf"]
 
 #: Heights are clipped to ``±HEIGHT_BOUND`` metres (the heightfield's fixed bounding box).
 HEIGHT_BOUND = 20.0
@@ -50,7 +50,7 @@ _TERRAIN_GROUP, _ROBOT_GROUP = 1, 2
 
 
 @contextmanager
-def _quiet_stdout() -> Iterator[None]:
+def quiet_c_output() -> Iterator[None]:
     """Silence the C library's writes to file descriptors 1 and 2 for a while."""
     saved: list[tuple[int, int]] = []
     try:
@@ -122,13 +122,9 @@ class HuskyState:
         return float(self.linear_velocity[0] * math.cos(self.yaw) + self.linear_velocity[1] * math.sin(self.yaw))
 
     def is_finite(self) -> bool:
-        """False when any quantity is NaN or infinite."""
-        return bool(
-            np.all(np.isfinite(self.position))
-            and np.all(np.isfinite(self.linear_velocity))
-            and np.all(np.isfinite(self.body_rates))
-            and math.isfinite(self.roll + self.pitch + self.yaw + self.up_z)
-        )
+        """False when any quantity is NaN or infinite (a sum of them is then not finite)."""
+        total = float(self.position.sum() + self.linear_velocity.sum() + self.body_rates.sum())
+        return math.isfinite(total + self.roll + self.pitch + self.yaw + self.up_z)
 
 
 class HuskyWorld:
@@ -145,6 +141,8 @@ class HuskyWorld:
         self.physics_config = physics
         self._client: BulletClient | None = BulletClient(connection_mode=pybullet.DIRECT)
         c = self._client
+        self._id = c._client  # the hot calls below go to pybullet with this id directly
+        self._command: tuple[float, float] | None = None
         c.setAdditionalSearchPath(pybullet_data.getDataPath())
         c.setGravity(0.0, 0.0, -physics.gravity)
         c.setPhysicsEngineParameter(
@@ -153,7 +151,7 @@ class HuskyWorld:
             numSubSteps=0,
             deterministicOverlappingPairs=1,
         )
-        with _quiet_stdout():  # Bullet's URDF importer prints its link merging and warnings
+        with quiet_c_output():  # Bullet's URDF importer prints its link merging and warnings
             self.robot = c.loadURDF(
                 robot_urdf(robot.urdf, robot.wheel_collision), [0.0, 0.0, 1.0],
                 flags=pybullet.URDF_MERGE_FIXED_LINKS | pybullet.URDF_USE_IMPLICIT_CYLINDER,
@@ -238,6 +236,7 @@ class HuskyWorld:
         c.resetBaseVelocity(self.robot, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
         for j in self.wheels:
             c.resetJointState(self.robot, j, 0.0, 0.0)
+        self._command = None
         self.drive(0.0, 0.0)
         for _ in range(round(self.physics_config.settle_time / self.physics_config.physics_dt)):
             c.stepSimulation()
@@ -247,6 +246,8 @@ class HuskyWorld:
         """Command (v, ω): wheel speeds ``(v ∓ skid · ω · track / 2) / radius`` (left, right);
         while ``ω ≠ 0`` the wheels grip along their axles with ``axle_friction`` × friction."""
         r = self.robot_config
+        if self._client is None:
+            raise PhysicsClosedError("this terrain world is closed; make a new env")
         turning = angular != 0.0
         if turning != self._turning:
             # a turning skid-steer's tyres scrub sideways: less grip along the axle (the wheel
@@ -255,25 +256,33 @@ class HuskyWorld:
             for j in self.wheels:
                 self.client.changeDynamics(self.robot, j, anisotropicFriction=[1.0, axle, 1.0])
             self._turning = turning
+        if (linear, angular) == self._command:
+            return  # the velocity motors keep their targets
         speeds = (linear - _WHEEL_SIDE * (r.skid * angular * r.track / 2.0)) / r.wheel_radius
-        self.client.setJointMotorControlArray(
+        pybullet.setJointMotorControlArray(
             self.robot, self.wheels, pybullet.VELOCITY_CONTROL,
             targetVelocities=speeds.tolist(), forces=[r.max_wheel_torque] * 4,
+            physicsClientId=self._id,
         )
+        self._command = (linear, angular)
 
     def step(self, substeps: int) -> None:
         """Advance the physics by ``substeps`` fixed steps."""
-        step = self.client.stepSimulation
+        cid = self._id
+        if self._client is None:
+            raise PhysicsClosedError("this terrain world is closed; make a new env")
         for _ in range(substeps):
-            step()
+            pybullet.stepSimulation(physicsClientId=cid)
 
     def state(self) -> HuskyState:
         """Read the Husky's base pose and velocities."""
-        c = self.client
-        pos, orn = c.getBasePositionAndOrientation(self.robot)
-        lin, ang = c.getBaseVelocity(self.robot)
-        rot = np.asarray(c.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
-        roll, pitch, yaw = c.getEulerFromQuaternion(orn)
+        if self._client is None:
+            raise PhysicsClosedError("this terrain world is closed; make a new env")
+        cid = self._id
+        pos, orn = pybullet.getBasePositionAndOrientation(self.robot, physicsClientId=cid)
+        lin, ang = pybullet.getBaseVelocity(self.robot, physicsClientId=cid)
+        rot = np.asarray(pybullet.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
+        roll, pitch, yaw = pybullet.getEulerFromQuaternion(orn)
         return HuskyState(
             position=np.asarray(pos, dtype=np.float64),
             roll=float(roll),
@@ -288,8 +297,10 @@ class HuskyWorld:
         """Ground height under each point ``xy[k] = (x, y)`` by one batched downward ray cast
         from ``top`` to ``bottom`` (m) that sees only the terrain; ``nan`` where a ray hits
         nothing (off the terrain)."""
-        c = self.client
+        if self._client is None:
+            raise PhysicsClosedError("this terrain world is closed; make a new env")
         starts = np.column_stack([xy, np.full(len(xy), top)])
         ends = np.column_stack([xy, np.full(len(xy), bottom)])
-        hits = c.rayTestBatch(starts.tolist(), ends.tolist(), collisionFilterMask=_TERRAIN_GROUP)
+        hits = pybullet.rayTestBatch(starts.tolist(), ends.tolist(), collisionFilterMask=_TERRAIN_GROUP,
+                                     physicsClientId=self._id)
         return np.array([h[3][2] if h[0] >= 0 else np.nan for h in hits], dtype=np.float64)

@@ -215,7 +215,7 @@ class PhysicsConfig:
     """Bullet's time steps and solver, and the limits beyond which the physics counts as broken."""
 
     control_dt: float = 0.1
-    physics_dt: float = 0.05
+    physics_dt: float = 0.025
     solver_iterations: int = 10
     gravity: float = 9.81
     settle_time: float = 0.5
