@@ -43,7 +43,9 @@ from msviper_gym.metrics import (
     MetricError,
     angular_fractions,
     episode_metrics,
+    linear_fractions,
     oscillation_mask,
+    reversal_mask,
     summarize,
     vibration_features,
     vibration_of_states,
@@ -72,6 +74,7 @@ __all__ = [
     "measure",
     "measure_episodes",
     "oscillation_mask",
+    "reversal_mask",
     "round_robin",
     "summarize",
     "trials_of",
@@ -307,6 +310,7 @@ def evaluate_trials(
     else:
         steps = {sc: env_info.max_steps(sc, max_steps) for sc in scenarios}  # type: ignore[arg-type]
     angular = angular_fractions(env_info.action_table)
+    linear = linear_fractions(env_info.action_table)
     extra = StepRecording(
         velocity="velocity" in asked,
         info_keys=tuple(info_keys),
@@ -339,7 +343,7 @@ def evaluate_trials(
     if "positions" in asked:
         for ep in recordings:
             _positions(ep)
-    rows = [episode_metrics(ep, angular) for ep in recordings]
+    rows = [episode_metrics(ep, angular, linear) for ep in recordings]
     info = {
         "scenarios": scenarios,
         "n_trials": len(trials),

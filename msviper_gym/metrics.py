@@ -19,14 +19,39 @@ Per episode (:func:`episode_metrics`, from the authors' public env) and over epi
   ``None``;
 * **mean |Δω|**: mean absolute change of angular velocity between steps, from the env's
   ``info["executed_velocity"]`` when it reports it, else from the action table's fractions;
+* **reversal oscillation** (ours; :func:`reversal_mask`): turning *back and forth*. A step
+  reverses the turn when its turn and the previous turn (steps turning slower than
+  :data:`TURN_DEAD_BAND` x ω_max are not turns) have opposite signs and
+  ``|ω_t − ω_prev| ≥`` :data:`REVERSAL_MIN_DELTA` x ω_max; the steps from the turn before a
+  reversal to the :data:`REVERSAL_COUNT`-th reversal oscillate when that span fits in
+  :data:`REVERSAL_WINDOW` steps. Turns are the action table's angular fractions (ω / ω_max);
+* **stall** (ours; :func:`stall_mask`): no translation for :data:`STALL_SECONDS` seconds,
+  i.e. a run of at least ``STALL_SECONDS / dt`` consecutive steps whose linear speed is below
+  :data:`STALL_DEAD_BAND` x v_max (the action table's linear fractions); an episode stalls
+  when it has such a run, whatever its outcome;
 * **episode time**: steps × ``dt`` (seconds) when the env has ``dt``, else steps.
+
+Why the reversal rule. The 5-action sign rule (:func:`oscillation_mask`, the authors' public
+env) counts any two-and-two change of turn sign, so gentle corrections (ω = ±0.4 ω_max =
+±0.6 rad/s, 0.06 rad of heading per 0.1 s step) count as oscillation, while strict left-right
+alternation (L, R, L, R: the sharpest back-and-forth) never matches it; and since Algorithm 5's
+reduced actions keep their turn direction, no slowing can lower it. The reversal rule reads
+magnitudes: on the Indoor robot (dt = 0.1 s, ω_max = 1.5 rad/s, turns of 0, ±0.4 and ±1.0
+ω_max) a reversal needs ``|Δω| ≥ 1.0 ω_max = 1.5 rad/s``, which every reversal involving a
+full-speed turn has (1.4 or 2.0 ω_max) and a gentle-to-gentle one (0.8 ω_max) has not; two
+reversals (there and back again: one reversal is a single correction) within 10 steps (1 s,
+at most ±0.75 rad of heading swing at full speed) make an oscillation. The stall rule's 3 s
+is 30 steps: far longer than a pause to let a pedestrian pass (a person at ~1 m/s clears the
+robot's 0.4 m width in well under a second) and under a tenth of an episode's horizon.
 
 The target metrics of the behaviour fixes:
 
 * **freezing rate**: share of trials (episodes) that time out without success or collision;
   ``× 100`` gives the paper's "% of trials where freezing occurs";
 * **oscillation**, two measures (§IV-C): the share of timesteps inside oscillating action
-  sequences (the authors' 5-action rule) and the mean ``|ω_t − ω_{t−1}|``;
+  sequences (the authors' 5-action rule) and the mean ``|ω_t − ω_{t−1}|``; beside them the
+  share of timesteps inside reversal oscillation (``reversal_oscillation_rate``), which, unlike
+  the sign rule, falls when a turn is slowed;
 * **vibration** ``V_b = Σ_{k=0}^{3} γ^k (|ω_r,t−k| + |ω_p,t−k|)`` from roll and pitch rates;
 * **efficiencies** (§V "efficiency metrics"): with ``M1``, ``M2`` the target metric before and
   after modification, ``N+`` the nodes added, removed or changed and ``N1`` the nodes before,
@@ -63,8 +88,14 @@ __all__ = [
     "DEFAULT_GAMMA",
     "OSCILLATION_WINDOW",
     "PITCH_NAMES",
+    "REVERSAL_COUNT",
+    "REVERSAL_MIN_DELTA",
+    "REVERSAL_WINDOW",
     "ROLL_NAMES",
+    "STALL_DEAD_BAND",
+    "STALL_SECONDS",
     "TARGET_METRICS",
+    "TURN_DEAD_BAND",
     "MetricError",
     "VibrationFeatures",
     "angular_fractions",
@@ -72,11 +103,17 @@ __all__ = [
     "episode_metrics",
     "episode_vibration",
     "freezing_rate",
+    "linear_fractions",
     "mean_abs_delta_omega",
     "objective_efficiency",
     "oscillation_mask",
     "oscillation_rate",
     "relative_efficiency",
+    "reversal_mask",
+    "reversal_oscillation_rate",
+    "reversal_steps",
+    "stall_mask",
+    "stall_rate",
     "summarize",
     "vibration_features",
     "vibration_of_states",
@@ -85,6 +122,18 @@ __all__ = [
 
 #: Length of the action window of the oscillation rule.
 OSCILLATION_WINDOW = 5
+#: Reversal oscillation: a reversal changes ω by at least this fraction of ω_max.
+REVERSAL_MIN_DELTA = 1.0
+#: Reversal oscillation: this many reversals ...
+REVERSAL_COUNT = 2
+#: ... spanning at most this many steps (with the turn before the first).
+REVERSAL_WINDOW = 10
+#: Turns slower than this fraction of ω_max are no turn (neither side of a reversal).
+TURN_DEAD_BAND = 0.05
+#: Stall: no translation for this many seconds.
+STALL_SECONDS = 3.0
+#: Stall: linear speeds below this fraction of v_max are no translation.
+STALL_DEAD_BAND = 0.05
 #: The discount of the vibration measure when none is given.
 DEFAULT_GAMMA = 0.9
 #: Names (before any ``[l{k}]`` suffix) of roll-rate and pitch-rate features.
@@ -95,6 +144,8 @@ TARGET_METRICS = (
     "freezing_rate",
     "oscillation_rate",
     "mean_abs_delta_omega",
+    "reversal_oscillation_rate",
+    "stall_rate",
     "vibration",
     "collision_rate",
     "success_rate",
@@ -126,6 +177,108 @@ def oscillation_mask(angular: NDArray[Any]) -> NDArray[np.bool_]:
     return mask
 
 
+def reversal_steps(
+    omega: ArrayLike,
+    max_angular: float = 1.0,
+    *,
+    min_delta: float = REVERSAL_MIN_DELTA,
+    dead_band: float = TURN_DEAD_BAND,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The turn reversals of an angular-velocity sequence: ``(steps, previous)``.
+
+    Step ``t`` is a reversal when it turns (``|ω_t| > dead_band x max_angular``), the previous
+    turning step ``p`` (steps that do not turn are skipped) turns the other way, and
+    ``|ω_t − ω_p| ≥ min_delta x max_angular``; ``previous[i]`` is that ``p``. ``omega`` in
+    any unit, ``max_angular`` in the same (1.0 for fractions of ω_max).
+    """
+    w = np.asarray(omega, dtype=np.float64).reshape(-1)
+    _check_positive(max_angular=max_angular, min_delta=min_delta)
+    if dead_band < 0:
+        raise MetricError(f"dead_band must be >= 0, got {dead_band}")
+    turning = np.flatnonzero(np.abs(w) > dead_band * max_angular)
+    if turning.shape[0] < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    cur, prev = turning[1:], turning[:-1]
+    rev = (np.sign(w[cur]) == -np.sign(w[prev])) & (
+        np.abs(w[cur] - w[prev]) >= min_delta * max_angular - 1e-12
+    )
+    return cur[rev].astype(np.int64), prev[rev].astype(np.int64)
+
+
+def reversal_mask(
+    omega: ArrayLike,
+    max_angular: float = 1.0,
+    *,
+    min_delta: float = REVERSAL_MIN_DELTA,
+    reversals: int = REVERSAL_COUNT,
+    window: int = REVERSAL_WINDOW,
+    dead_band: float = TURN_DEAD_BAND,
+) -> NDArray[np.bool_]:
+    """Mark the steps of an episode that turn back and forth (reversal oscillation).
+
+    With the reversals of :func:`reversal_steps`, every run of ``reversals`` consecutive
+    reversals whose span (from the turn before the first to the last) is at most ``window``
+    steps marks that span. The defaults are the documented rule (module docstring): two
+    reversals of at least ω_max within 10 steps. Strict alternation of full turns is marked,
+    same-sign turns of any size never, ±0.4 ω_max alternation not with ``min_delta = 1``.
+    """
+    w = np.asarray(omega, dtype=np.float64).reshape(-1)
+    if isinstance(reversals, bool) or not isinstance(reversals, int | np.integer) or reversals < 1:
+        raise MetricError(f"reversals must be an integer >= 1, got {reversals!r}")
+    if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 2:
+        raise MetricError(f"window must be an integer >= 2 (steps), got {window!r}")
+    steps, previous = reversal_steps(w, max_angular, min_delta=min_delta, dead_band=dead_band)
+    mask = np.zeros(w.shape[0], dtype=bool)
+    k = int(reversals)
+    for i in range(steps.shape[0] - k + 1):
+        start, end = int(previous[i]), int(steps[i + k - 1])
+        if end - start + 1 <= window:
+            mask[start : end + 1] = True
+    return mask
+
+
+def stall_mask(
+    linear: ArrayLike,
+    dt: float,
+    max_linear: float = 1.0,
+    *,
+    seconds: float = STALL_SECONDS,
+    dead_band: float = STALL_DEAD_BAND,
+) -> NDArray[np.bool_]:
+    """Mark the steps inside runs of no translation lasting at least ``seconds``.
+
+    A step does not translate when ``|v_t| < dead_band x max_linear`` (``linear`` in any unit,
+    ``max_linear`` in the same: 1.0 for fractions of v_max); a run of at least
+    ``ceil(seconds / dt)`` such consecutive steps is marked.
+    """
+    v = np.abs(np.asarray(linear, dtype=np.float64).reshape(-1))
+    _check_positive(dt=dt, max_linear=max_linear, seconds=seconds)
+    need = max(1, int(np.ceil(seconds / dt - 1e-9)))
+    still = v < dead_band * max_linear
+    mask = np.zeros(v.shape[0], dtype=bool)
+    edges = np.diff(np.concatenate(([0], still.astype(np.int8), [0])))
+    for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if stop - start >= need:
+            mask[start:stop] = True
+    return mask
+
+
+def _check_positive(**values: float) -> None:
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int | float | np.number) or not (
+            np.isfinite(value) and value > 0
+        ):
+            raise MetricError(f"{name} must be a positive number, got {value!r}")
+
+
+def _longest_run(mask: NDArray[np.bool_]) -> int:
+    if not mask.any():
+        return 0
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max())
+
+
 def angular_fractions(action_table: Any) -> NDArray[np.float64] | None:
     """Angular speed fraction per action id from an env's ``action_table`` (``None`` if absent).
 
@@ -141,9 +294,24 @@ def angular_fractions(action_table: Any) -> NDArray[np.float64] | None:
     return arr[:, 1]
 
 
-def episode_metrics(episode: Episode, angular: NDArray[np.float64] | None = None) -> dict[str, Any]:
-    """Metrics of one recorded episode (see the module docstring); ``angular`` is per action
-    id (:func:`angular_fractions`)."""
+def linear_fractions(action_table: Any) -> NDArray[np.float64] | None:
+    """Linear speed fraction per action id, like :func:`angular_fractions`."""
+    if action_table is None:
+        return None
+    arr = np.asarray(getattr(action_table, "fractions", action_table), dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] < 2:
+        return None
+    return arr[:, 0]
+
+
+def episode_metrics(
+    episode: Episode,
+    angular: NDArray[np.float64] | None = None,
+    linear: NDArray[np.float64] | None = None,
+) -> dict[str, Any]:
+    """Metrics of one recorded episode (see the module docstring); ``angular`` and ``linear``
+    are per action id (:func:`angular_fractions`, :func:`linear_fractions`; the stall needs
+    ``linear`` and the episode's ``dt``)."""
     n = episode.length
     success = bool(episode.success) if episode.success is not None else None
     collision = bool(episode.collision) if episode.collision is not None else None
@@ -164,6 +332,10 @@ def episode_metrics(episode: Episode, angular: NDArray[np.float64] | None = None
         "oscillation": None,
         "oscillating_steps": None,
         "mean_abs_delta_omega": None,
+        "reversal_oscillation": None,
+        "reversal_steps": None,
+        "stalled": None,
+        "longest_stall": None,
     }
     turns = None
     if angular is not None and n and episode.actions.max() < angular.shape[0]:
@@ -171,6 +343,15 @@ def episode_metrics(episode: Episode, angular: NDArray[np.float64] | None = None
         mask = oscillation_mask(turns)
         out["oscillating_steps"] = int(mask.sum())
         out["oscillation"] = float(mask.mean())
+        back_forth = reversal_mask(turns)
+        out["reversal_steps"] = int(back_forth.sum())
+        out["reversal_oscillation"] = float(back_forth.mean())
+    if (linear is not None and episode.dt is not None and n
+            and episode.actions.max() < linear.shape[0]):
+        still = stall_mask(linear[episode.actions], episode.dt)
+        out["stalled"] = bool(still.any())
+        out["longest_stall"] = _longest_run(np.abs(linear[episode.actions]) < STALL_DEAD_BAND) \
+            * episode.dt
     omega = episode.omega if episode.omega is not None else turns
     if omega is not None and len(omega) >= 2:
         out["mean_abs_delta_omega"] = float(np.abs(np.diff(omega)).mean())
@@ -215,15 +396,30 @@ def summarize(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
             float(np.mean([s > 0 for s in osc_steps])) if None not in osc_steps else None
         ),
         "mean_abs_delta_omega": float(np.mean(domega)) if domega else None,
+        **_reversal_and_stall(per_episode, float(lengths.sum())),
+    }
+
+
+def _reversal_and_stall(per_episode: list[dict[str, Any]], total: float) -> dict[str, Any]:
+    """The summary of the reversal and stall rows (``None`` where a row lacks them)."""
+    rev = [e.get("reversal_steps") for e in per_episode]
+    stalled = [e.get("stalled") for e in per_episode]
+    known = None not in rev
+    return {
+        "reversal_oscillation_rate": float(sum(rev) / total) if known and total else None,
+        "reversal_oscillating_episode_rate": (
+            float(np.mean([r > 0 for r in rev])) if known else None
+        ),
+        "stall_rate": float(np.mean(stalled)) if None not in stalled else None,
     }
 
 
 # --------------------------------------------------------------------------- target metrics
 def _per_episode(episodes: Iterable[Episode | dict[str, Any]], actions: Any) -> list[dict[str, Any]]:
-    angular = angular_fractions(actions)
+    angular, linear = angular_fractions(actions), linear_fractions(actions)
     out = []
     for ep in episodes:
-        out.append(ep if isinstance(ep, dict) else episode_metrics(ep, angular))
+        out.append(ep if isinstance(ep, dict) else episode_metrics(ep, angular, linear))
     return out
 
 
@@ -252,6 +448,20 @@ def mean_abs_delta_omega(
     ω is the executed angular velocity where the env reports it, else the action's fraction.
     """
     return summarize(_per_episode(episodes, actions)).get("mean_abs_delta_omega")
+
+
+def reversal_oscillation_rate(
+    episodes: Iterable[Episode | dict[str, Any]], actions: Any
+) -> float | None:
+    """Share of all timesteps inside reversal oscillation (:func:`reversal_mask`): ``C_osc``'s
+    first form with the back-and-forth rule instead of the sign rule."""
+    return summarize(_per_episode(episodes, actions)).get("reversal_oscillation_rate")
+
+
+def stall_rate(episodes: Iterable[Episode | dict[str, Any]], actions: Any) -> float | None:
+    """Share of episodes with no translation for :data:`STALL_SECONDS` (:func:`stall_mask`);
+    ``None`` without the env's ``dt`` or linear speeds."""
+    return summarize(_per_episode(episodes, actions)).get("stall_rate")
 
 
 # --------------------------------------------------------------------------- vibration

@@ -30,6 +30,7 @@ from msviper_gym.evaluation import (
 from msviper_gym.metrics import (
     angular_fractions,
     episode_metrics,
+    linear_fractions,
     oscillation_mask,
     summarize,
     vibration_features,
@@ -166,6 +167,7 @@ def legacy_evaluate(policy, make_env, scenario, n_episodes, seed, max_steps=None
     try:
         horizon = env_horizon(probe)
         angular = angular_fractions(env_attr(probe, "action_table"))
+        linear = linear_fractions(env_attr(probe, "action_table"))
     finally:
         probe.close()
     steps = int(max_steps or horizon or 1000)
@@ -174,7 +176,7 @@ def legacy_evaluate(policy, make_env, scenario, n_episodes, seed, max_steps=None
         episodes = engine.run(
             actor, factory, scenario, seeds, steps, env_seed=int(seed), record_obs=False
         )
-    per_episode = [episode_metrics(ep, angular) for ep in episodes]
+    per_episode = [episode_metrics(ep, angular, linear) for ep in episodes]
     info = {"scenario": scenario, "seed": int(seed), "max_steps": steps, "actor": actor.name}
     return per_episode, summarize(per_episode), info
 
@@ -187,6 +189,7 @@ def legacy_measure_vibration(policy, make_env, scenario, n_episodes, seed, layou
     try:
         horizon = env_horizon(probe)
         angular = angular_fractions(env_attr(probe, "action_table"))
+        linear = linear_fractions(env_attr(probe, "action_table"))
     finally:
         probe.close()
     with RolloutEngine("inprocess") as engine:
@@ -194,7 +197,7 @@ def legacy_measure_vibration(policy, make_env, scenario, n_episodes, seed, layou
             as_actor(policy), factory, scenario, seeds, int(horizon or 1000),
             env_seed=int(seed), record_obs=True,
         )
-    summary = summarize([episode_metrics(ep, angular) for ep in episodes])
+    summary = summarize([episode_metrics(ep, angular, linear) for ep in episodes])
     per_step = [
         vibration_of_states(np.asarray(ep.obs).reshape(ep.length, -1), features, gamma)
         for ep in episodes
@@ -206,7 +209,7 @@ def legacy_measure_vibration(policy, make_env, scenario, n_episodes, seed, layou
 
 
 def legacy_trials(engine, tree, trials, *, factory, eval_scenarios, eval_base, eval_steps,
-                  angular):
+                  angular, linear=None):
     S = len(eval_scenarios)
     out = {}
     actor = StudentActor(tree)
@@ -220,7 +223,7 @@ def legacy_trials(engine, tree, trials, *, factory, eval_scenarios, eval_base, e
             record_obs=False,
         )
         for k, ep in zip(ks, episodes, strict=True):
-            metrics = episode_metrics(ep, angular)
+            metrics = episode_metrics(ep, angular, linear)
             metrics["trial"] = k
             metrics["scenario"] = scenario
             out[k] = metrics
@@ -329,7 +332,8 @@ def test_round_robin_trials_equal_the_distillers_on_indoor(indoor_tree) -> None:
     info = probe_env(factory, scenarios)
     ctx = dict(factory=factory, eval_scenarios=scenarios, eval_base=2**31 + 7,
                eval_steps={"static": STEPS, "pedestrians": STEPS - 20},
-               angular=angular_fractions(info.action_table))
+               angular=angular_fractions(info.action_table),
+               linear=linear_fractions(info.action_table))
     with RolloutEngine("inprocess") as engine:
         for trials in (range(0, 3), range(3, 6)):
             old = legacy_trials(engine, indoor_tree, trials, **ctx)

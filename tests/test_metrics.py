@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 from msviper_gym.actions import EXPANDED_ACTIONS, STANDARD_ACTIONS
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.metrics import (
+    REVERSAL_WINDOW,
+    STALL_SECONDS,
     MetricError,
     angular_fractions,
     efficiency,
@@ -24,6 +26,11 @@ from msviper_gym.metrics import (
     oscillation_mask,
     oscillation_rate,
     relative_efficiency,
+    reversal_mask,
+    reversal_oscillation_rate,
+    reversal_steps,
+    stall_mask,
+    stall_rate,
     summarize,
     vibration_features,
     vibration_of_states,
@@ -33,12 +40,13 @@ from msviper_gym.rollouts import Episode
 from msviper_gym.testing import SyntheticNavEnv, synthetic_layout, synthetic_tree
 
 
-def episode(actions, *, success=False, collision=False, timeout=False, omega=None) -> Episode:
+def episode(actions, *, success=False, collision=False, timeout=False, omega=None,
+            dt=None) -> Episode:
     a = np.asarray(actions, dtype=np.int64)
     return Episode(
         index=0, seed=0, obs=None, actions=a, rewards=np.zeros(a.size), terminated=False,
         truncated=timeout, cut=False, success=success, collision=collision, timeout=timeout,
-        omega=None if omega is None else np.asarray(omega, dtype=np.float64),
+        omega=None if omega is None else np.asarray(omega, dtype=np.float64), dt=dt,
     )
 
 
@@ -231,3 +239,107 @@ def test_measure_reports_every_target_metric() -> None:
     assert {k: v for k, v in plain.items() if k != "vibration"} == {
         k: v for k, v in out.items() if k != "vibration"
     }
+
+
+# ---------------------------------------------------------------------------- back and forth
+#: Angular speeds of the Indoor robot (rad/s; ω_max = 1.5): full turns and gentle (0.4) ones.
+W_MAX = 1.5
+
+
+def test_strict_left_right_alternation_is_oscillation() -> None:
+    turns = np.array([1.0, -1.0] * 6) * W_MAX
+    assert reversal_mask(turns, W_MAX).all()
+    assert not oscillation_mask(turns / W_MAX).any()  # the sign rule misses it
+    steps, previous = reversal_steps(turns, W_MAX)
+    np.testing.assert_array_equal(steps, np.arange(1, 12))
+    np.testing.assert_array_equal(previous, np.arange(0, 11))
+
+
+@pytest.mark.parametrize("size", [0.4, 1.0])
+def test_same_sign_turns_never_oscillate(size: float) -> None:
+    turns = np.array([size, size, 0.0, size, size * 0.4, size] * 3) * W_MAX
+    assert not reversal_mask(turns, W_MAX).any()
+    assert not reversal_mask(-turns, W_MAX).any()
+
+
+def test_gentle_drift_is_not_oscillation_but_the_sign_rule_counts_it() -> None:
+    drift = np.array([0.4, 0.4, 0.4, -0.4, -0.4, -0.4] * 4)
+    assert oscillation_mask(drift).mean() > 0.5  # the authors' rule: mostly "oscillating"
+    assert not reversal_mask(drift * W_MAX, W_MAX).any()
+    assert not reversal_mask(np.array([0.4, -0.4] * 8)).any()  # |Δω| = 0.8 ω_max < ω_max
+
+
+def test_a_gentle_and_a_full_turn_reverse_and_slowing_both_sides_stops_it() -> None:
+    mixed = np.array([1.0, -0.4, 1.0, -0.4, 1.0])  # |Δω| = 1.4 ω_max
+    assert reversal_mask(mixed).all()
+    slowed = np.array([0.4, -0.4, 0.4, -0.4, 0.4])  # Algorithm 5 on every leaf: same signs
+    np.testing.assert_array_equal(oscillation_mask(slowed), oscillation_mask(mixed))
+    assert not reversal_mask(slowed).any()
+
+
+def test_one_reversal_is_a_correction_two_within_the_window_oscillate() -> None:
+    assert not reversal_mask(np.array([1.0] * 4 + [-1.0] * 4)).any()
+    swing = np.array([0.0] + [1.0] * 3 + [-1.0] * 3 + [1.0] * 3 + [0.0])
+    np.testing.assert_array_equal(reversal_mask(swing), [0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0])
+    # straight steps between the turns count towards the span, not as turns
+    assert reversal_mask(np.array([1.0, 0, 0, -1.0, 0, 0, 1.0])).all()
+    slow = np.array([1.0] * 10 + [-1.0] * 10 + [1.0] * 10)  # span 12 steps > the window
+    assert REVERSAL_WINDOW == 10 and not reversal_mask(slow).any()
+    assert reversal_mask(slow, window=12).sum() == 12
+
+
+def test_reversal_rule_options_and_errors() -> None:
+    alt = np.array([0.4, -0.4] * 3)
+    assert reversal_mask(alt, min_delta=0.8).all()
+    assert reversal_mask(np.array([1.0, -1.0]), reversals=1).all()
+    assert not reversal_mask(np.array([0.04, -0.04] * 4), min_delta=0.01).any()  # dead band
+    assert reversal_mask(np.zeros(0)).shape == (0,)
+    with pytest.raises(MetricError, match="reversals"):
+        reversal_mask(alt, reversals=0)
+    with pytest.raises(MetricError, match="window"):
+        reversal_mask(alt, window=1)
+    with pytest.raises(MetricError, match="max_angular"):
+        reversal_mask(alt, 0.0)
+
+
+@given(st.lists(st.sampled_from([-1.0, -0.4, 0.0, 0.4, 1.0]), max_size=40))
+@settings(max_examples=80, deadline=None, derandomize=True)
+def test_reversal_rule_is_mirror_symmetric_and_needs_full_speed(turns: list[float]) -> None:
+    w = np.array(turns)
+    mask = reversal_mask(w)
+    np.testing.assert_array_equal(mask, reversal_mask(-w))
+    np.testing.assert_array_equal(mask, reversal_mask(w * W_MAX, W_MAX))
+    assert not reversal_mask(np.clip(w, -0.4, 0.4)).any()  # gentle turns only: never
+    if mask.any():
+        assert np.any(np.abs(w[mask]) == 1.0)
+
+
+def test_stall_is_no_translation_for_three_seconds() -> None:
+    need = round(STALL_SECONDS / 0.1)
+    lin = np.r_[np.ones(5), np.zeros(need), np.ones(3), np.zeros(need - 1), np.ones(2)]
+    mask = stall_mask(lin, 0.1)
+    assert mask.sum() == need and mask[5 : 5 + need].all()
+    assert stall_mask(lin, 0.1, seconds=2.0).sum() == 2 * need - 1
+    assert not stall_mask(np.full(100, 0.4), 0.1).any()
+    with pytest.raises(MetricError, match="dt"):
+        stall_mask(lin, 0.0)
+
+
+def test_episode_rows_and_summary_carry_the_new_measures() -> None:
+    table = EXPANDED_ACTIONS
+    lin, ang = table.fractions[:, 0], table.fractions[:, 1]
+    # spin right-left on the spot for 4 s (ids 1 and 5), then drive straight (id 2)
+    spin = episode([1, 5] * 20 + [2] * 10, timeout=True, dt=0.1)
+    m = episode_metrics(spin, ang, lin)
+    assert m["reversal_steps"] == 40 and m["reversal_oscillation"] == pytest.approx(0.8)
+    assert m["oscillating_steps"] == 0  # the sign rule sees none of it
+    assert m["stalled"] is True and m["longest_stall"] == pytest.approx(4.0)
+    drive = episode([2] * 50, success=True, dt=0.1)
+    s = summarize([m, episode_metrics(drive, ang, lin)])
+    assert s["reversal_oscillation_rate"] == pytest.approx(40 / 100)
+    assert s["reversal_oscillating_episode_rate"] == 0.5 and s["stall_rate"] == 0.5
+    assert reversal_oscillation_rate([spin, drive], table) == s["reversal_oscillation_rate"]
+    assert stall_rate([spin, drive], table) == 0.5
+    # without dt or linear speeds the stall is unknown, never guessed
+    assert episode_metrics(episode([1, 5] * 20), ang, lin)["stalled"] is None
+    assert summarize([episode_metrics(spin, ang)])["stall_rate"] is None

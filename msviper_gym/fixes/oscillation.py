@@ -12,7 +12,13 @@ window) and ``O_X`` (inside none), and the leaves with a non-empty ``O_C`` are f
 states and ``(k,)`` actions (``k <= L``: the first windows of an episode are shorter). The
 default, :class:`TurnReversal`, is the 5-action rule of the authors' public env (the same rule
 as :func:`msviper_gym.evaluation.oscillation_mask`): the first two turns agree, the last two
-agree, both non-zero and of opposite sign.
+agree, both non-zero and of opposite sign. Option ``predicate="reversal"`` takes
+:class:`AngularReversal` instead: turning back and forth with magnitude, the rule of
+:func:`msviper_gym.metrics.reversal_mask` (two reversals of at least ω_max within 10 steps),
+which, unlike the sign rule, no longer holds once a leaf's turn is slowed from 1.0 to 0.4 on
+both sides of a reversal; ``predicate="sign"`` names the default. With the reversal rule the
+whole window ``H^L`` of a hit is marked (Algorithm 4), so the detector marks at least the steps
+``reversal_mask`` marks, and up to ``L`` − 3 more before them.
 
 Interpretation: in the paper's loop a state is added to ``O_X`` when the window ending at it
 does not oscillate, and to ``O_C`` when a later window containing it does, so it can end in
@@ -46,7 +52,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from msviper_gym.actions import ActionTable
-from msviper_gym.evaluation import OSCILLATION_WINDOW, angular_fractions, oscillation_mask
+from msviper_gym.errors import unknown_name_message
+from msviper_gym.evaluation import (
+    OSCILLATION_WINDOW,
+    angular_fractions,
+    oscillation_mask,
+    reversal_mask,
+)
 from msviper_gym.fixes._common import (
     FindingsError,
     OptionError,
@@ -58,6 +70,8 @@ from msviper_gym.fixes.contract import DetectionContext, Finding, Findings
 from msviper_gym.tree import DecisionTree
 
 __all__ = [
+    "PREDICATES",
+    "AngularReversal",
     "OscillationDetector",
     "OscillationModifier",
     "OscillationVisits",
@@ -96,6 +110,42 @@ class TurnReversal:
 
     def __repr__(self) -> str:
         return "TurnReversal()"
+
+
+class AngularReversal:
+    """Turning back and forth as a window predicate ``F_O``: whether
+    :func:`msviper_gym.metrics.reversal_mask` marks a step of the window's turns (two
+    reversals of at least ω_max within 10 steps, by default).
+
+    Parameters
+    ----------
+    actions:
+        The action table (or ``(n, 2)`` fractions) that gives each action its angular speed
+        as a fraction of ω_max.
+    """
+
+    def __init__(self, actions: ActionTable | NDArray[np.float64]) -> None:
+        angular = angular_fractions(actions)
+        if angular is None:
+            raise OptionError("AngularReversal needs an action table with angular speeds")
+        self.angular = angular
+
+    def __call__(self, states: NDArray[Any], actions: NDArray[np.int64]) -> bool:
+        """Whether the window's turns go back and forth."""
+        a = np.asarray(actions, dtype=np.int64)
+        if a.shape[0] < 3:
+            return False
+        return bool(reversal_mask(self.angular[a]).any())
+
+    def __repr__(self) -> str:
+        return "AngularReversal()"
+
+
+#: Names option ``predicate`` accepts, and the predicate each builds from an action table.
+PREDICATES: dict[str, Callable[[Any], Predicate]] = {
+    "sign": TurnReversal,
+    "reversal": AngularReversal,
+}
 
 
 def mark_windows(
@@ -190,9 +240,12 @@ def collect_visits(
 class OscillationDetector:
     """Leaves visited inside oscillating windows of real episodes (Algorithm 4).
 
-    Options: ``window`` (``L``, default 5), ``predicate`` (``F_O``, default
-    :class:`TurnReversal` of the context's action table), ``max_steps`` (default: the env's
-    horizon). Episodes and seeds come from the context (``n_episodes``, ``seed``).
+    Options: ``window`` (``L``, default 5), ``predicate`` (``F_O``: a callable, or a name of
+    :data:`PREDICATES`: ``"sign"``, the default, :class:`TurnReversal`; ``"reversal"``,
+    :class:`AngularReversal`, built from the context's action table), ``max_steps`` (default:
+    the env's horizon). Episodes and seeds come from the context (``n_episodes``, ``seed``).
+    ``target_metric`` names the sign rule's rate; with ``"reversal"`` the matching measure is
+    ``reversal_oscillation_rate`` (in every evaluation summary).
     """
 
     name = "oscillation"
@@ -207,6 +260,10 @@ class OscillationDetector:
         factory = context.require_env(by=f"detector {self.name!r}")
         window = option_int(context.option("window", OSCILLATION_WINDOW), "window", low=1)
         predicate = context.option("predicate")
+        if isinstance(predicate, str):
+            if predicate not in PREDICATES:
+                raise OptionError(unknown_name_message("predicate", predicate, PREDICATES))
+            predicate = None if predicate == "sign" else PREDICATES[predicate](context.actions)
         if predicate is None:
             if window < OSCILLATION_WINDOW:
                 raise OptionError(

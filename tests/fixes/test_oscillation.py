@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from msviper_gym.actions import EXPANDED_ACTIONS
-from msviper_gym.evaluation import oscillation_mask
+from msviper_gym.evaluation import oscillation_mask, reversal_mask
 from msviper_gym.fixes import apply_modifier, fix_tree, run_detector
 from msviper_gym.fixes._common import FindingsError, OptionError
 from msviper_gym.fixes.oscillation import (
+    AngularReversal,
     OscillationDetector,
     OscillationModifier,
     TurnReversal,
@@ -175,6 +176,33 @@ def test_mark_windows_matches_the_queue_of_algorithm_4() -> None:
         if actions[t] == actions[t - 1]:
             expected[t - 1 : t + 1] = True
     np.testing.assert_array_equal(pairs, expected)
+
+
+def test_the_reversal_predicate_by_name() -> None:
+    """``predicate="reversal"``: the back-and-forth rule; full-speed right-right-left-left
+    turning is caught by it as by the sign rule, and each hit marks its whole window."""
+    found = run_detector(OscillationDetector(), context(predicate="reversal", window=10))
+    assert set(found.nodes) == {TAGS["left"], TAGS["right"]}
+    assert found.summary["predicate"] == "AngularReversal()"
+    visits = found.data["visits"]
+    for k in range(4):
+        at = visits.episode == k
+        metric = reversal_mask(ANGULAR[visits.actions[at]])
+        assert metric.any() and np.all(visits.oscillating[at][metric])  # a superset
+    assert run_detector(OscillationDetector(), context(predicate="sign")).nodes == \
+        run_detector(OscillationDetector(), context()).nodes
+    with pytest.raises(OptionError, match=r"predicate 'reversl'.*Did you mean 'reversal'"):
+        run_detector(OscillationDetector(), context(predicate="reversl"))
+
+
+def test_angular_reversal_ignores_gentle_turning_and_reads_magnitudes() -> None:
+    f_o = AngularReversal(EXPANDED_ACTIONS)
+    states = np.zeros((6, 1))
+    assert f_o(states, np.array([1, 5, 1, 5, 1, 5]))  # strict full-speed alternation
+    assert not TurnReversal(EXPANDED_ACTIONS)(states, np.array([1, 5, 1, 5, 1, 5]))
+    assert not f_o(states, np.array([7, 8, 7, 8, 7, 8]))  # the same, slowed to 0.4
+    assert not f_o(states, np.array([1, 1, 3, 7, 7, 1]))  # right turns only
+    assert not f_o(states[:2], np.array([1, 5]))  # too short for two reversals
 
 
 def test_bad_input_is_named(findings: Findings) -> None:
