@@ -220,3 +220,11 @@ def test_fixing_page_lists_every_builtin_option_with_its_default(kind: str) -> N
                 assert _shown(default) in text, (
                     f"{kind} {info.name!r}: default {default!r} of {option!r} not in docs/fixing.md"
                 )
+
+
+def test_plugin_guide_lists_every_target_metric() -> None:
+    from msviper_gym.metrics import TARGET_METRICS
+
+    text = _pages()["plugins.md"]
+    for metric in TARGET_METRICS:
+        assert f"`{metric}`" in text, f"docs/plugins.md does not list target metric {metric!r}"
