@@ -154,11 +154,18 @@ def step_crowd(
             fx += mag * nx
             fy += mag * ny
 
+        reach = cutoff + ri
+        far = reach + 1e-9  # a bounding box this far away is beyond reach (skipped below too)
         for s in range(n_segments):
             ax = segments[s, 0]
             ay = segments[s, 1]
-            sx = segments[s, 2] - ax
-            sy = segments[s, 3] - ay
+            bx = segments[s, 2]
+            by = segments[s, 3]
+            if (xi < min(ax, bx) - far or xi > max(ax, bx) + far
+                    or yi < min(ay, by) - far or yi > max(ay, by) + far):
+                continue
+            sx = bx - ax
+            sy = by - ay
             len2 = sx * sx + sy * sy
             f = 0.0
             if len2 > 0.0:
@@ -167,7 +174,6 @@ def step_crowd(
             dx = xi - (ax + f * sx)
             dy = yi - (ay + f * sy)
             d2 = dx * dx + dy * dy
-            reach = cutoff + ri
             if d2 > reach * reach or d2 <= 1e-24:
                 continue
             d = math.sqrt(d2)

@@ -193,8 +193,16 @@ def cast_scan(
     sin_t = math.sin(pose[2])
     for i in range(out.shape[0]):
         out[i] = max_range
+    # A segment whose bounding box lies farther than max_range (plus a margin far above
+    # rounding) along x or y cannot be hit; skipping it here saves the call, and the result is
+    # the same as _cast_segment's own range cull. Large worlds have many such segments.
+    reach = max_range + 1e-6
     for k in range(n_segments):
-        _cast_segment(px, py, cos_t, sin_t, segments[k], beam_cos, beam_sin, fov_lo, step,
+        seg = segments[k]
+        if (min(seg[0], seg[2]) - px > reach or px - max(seg[0], seg[2]) > reach
+                or min(seg[1], seg[3]) - py > reach or py - max(seg[1], seg[3]) > reach):
+            continue
+        _cast_segment(px, py, cos_t, sin_t, seg, beam_cos, beam_sin, fov_lo, step,
                       max_range, out)
     for k in range(n_circles):
         _cast_circle(px, py, cos_t, sin_t, circles[k, 0], circles[k, 1], circles[k, 2],

@@ -205,11 +205,17 @@ def _sense_one(
     py = pose[b, 1]
     r = robot_params[0]
     hit = False
+    far = r + 1e-9  # a segment whose bounding box is this far away cannot touch the disc
     for k in range(n_segs[b]):
         ax = segs[b, k, 0]
         ay = segs[b, k, 1]
-        sx = segs[b, k, 2] - ax
-        sy = segs[b, k, 3] - ay
+        bx = segs[b, k, 2]
+        by = segs[b, k, 3]
+        if (px < min(ax, bx) - far or px > max(ax, bx) + far
+                or py < min(ay, by) - far or py > max(ay, by) + far):
+            continue
+        sx = bx - ax
+        sy = by - ay
         len2 = sx * sx + sy * sy
         f = 0.0
         if len2 > 0.0:
