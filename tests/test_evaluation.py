@@ -242,6 +242,41 @@ def legacy_record(policy, env_id, scenario, seeds, record_obs, steps=None):
                           env_seed=int(seeds[0]), record_obs=record_obs)
 
 
+def legacy_episode_metrics(episode, angular=None):
+    """episode_metrics as the Table I/II and demo reports were made with (its keys and values)."""
+    n = episode.length
+    success = bool(episode.success) if episode.success is not None else None
+    collision = bool(episode.collision) if episode.collision is not None else None
+    timeout = episode.timed_out
+    out = {
+        "seed": episode.seed,
+        "length": n,
+        "reward": episode.total_reward,
+        "reward_per_timestep": episode.total_reward / n if n else 0.0,
+        "success": success,
+        "collision": collision,
+        "timeout": timeout,
+        "freezing": bool(timeout and not success and not collision)
+        if success is not None
+        else None,
+        "episode_time": n * episode.dt if episode.dt is not None else float(n),
+        "time_unit": "s" if episode.dt is not None else "steps",
+        "oscillation": None,
+        "oscillating_steps": None,
+        "mean_abs_delta_omega": None,
+    }
+    turns = None
+    if angular is not None and n and episode.actions.max() < angular.shape[0]:
+        turns = angular[episode.actions]
+        mask = oscillation_mask(turns)
+        out["oscillating_steps"] = int(mask.sum())
+        out["oscillation"] = float(mask.mean())
+    omega = episode.omega if episode.omega is not None else turns
+    if omega is not None and len(omega) >= 2:
+        out["mean_abs_delta_omega"] = float(np.abs(np.diff(omega)).mean())
+    return out
+
+
 def legacy_trajectory(policy, env_id, scenario, seed, max_steps):
     actor = as_actor(policy)
     env = gym.make(env_id, render_mode="rgb_array", render_beams=False, scenario=scenario)
@@ -305,6 +340,16 @@ def test_evaluate_equals_the_old_evaluate_on_indoor(indoor_tree) -> None:
     new = evaluate(indoor_tree, INDOOR, "static", 4, 30, max_steps=STEPS)
     assert new.episodes == rows and new.summary == summary and new.info == info
     assert len({(r["length"], r["reward"]) for r in rows}) > 1  # the episodes differ
+
+
+def test_rows_keep_the_reported_keys_and_values_on_indoor(indoor_tree) -> None:
+    """Rows may gain keys, but every key the reports were made with keeps its value."""
+    new = evaluate(indoor_tree, INDOOR, "blockade", 3, 50, max_steps=STEPS)
+    episodes = legacy_record(indoor_tree, INDOOR, "blockade", [50, 51, 52], False, steps=STEPS)
+    angular = angular_fractions(probe_env(INDOOR, "blockade").action_table)
+    for row, ep in zip(new.episodes, episodes, strict=True):
+        old = legacy_episode_metrics(ep, angular)
+        assert {k: row[k] for k in old} == old
 
 
 def test_evaluate_with_the_env_horizon_equals_the_old_one() -> None:
