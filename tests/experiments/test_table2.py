@@ -11,6 +11,7 @@ import pytest
 
 from msviper_gym.actions import EXPANDED_ACTIONS
 from msviper_gym.experiments.table2 import (
+    BEHAVIOUR_METRICS,
     DETECTION_SEED_BASE,
     HELDOUT_SEED_BASE,
     PAPER_TABLE2,
@@ -29,6 +30,8 @@ from msviper_gym.experiments.table2 import (
     select_candidate,
     summarize_values,
 )
+from msviper_gym.experiments.table2.intervals import paired_bootstrap, pooled_value, t_interval
+from msviper_gym.experiments.table2.readme import rewrite_report
 from msviper_gym.experts import as_expert
 from msviper_gym.metrics import efficiency
 from msviper_gym.plugins import check_options, get_detector, get_modifier
@@ -96,7 +99,9 @@ def test_the_grids_use_only_documented_options() -> None:
     det, mod = get_detector("oscillation"), get_modifier("oscillation")
     for c in osc:
         check_options(c["options"], det, mod)
-    assert len(osc) == 8 and {c["n_episodes"] for c in osc} == {50, 100}
+    assert len(osc) == 12 and {c["n_episodes"] for c in osc} == {50, 100}
+    rules = {(c["options"]["predicate"], c["options"]["window"]) for c in osc}
+    assert rules == {("sign", 5), ("sign", 10), ("reversal", 10)}
 
 
 def test_seed_ranges_are_disjoint_and_between_the_distillers_streams() -> None:
@@ -153,8 +158,61 @@ def test_bad_settings_are_refused() -> None:
         Table2Config(seeds=(30_000,)).validate()
     with pytest.raises(Table2Error, match="max_success_drop must be a number in"):
         Table2Config(max_success_drop=2.0).validate()
+    with pytest.raises(Table2Error, match="give budget or n_iter"):
+        Table2Config(budget=None).validate()
+    with pytest.raises(Table2Error, match="budget must be a positive integer or None"):
+        Table2Config(budget=0).validate()
     assert Table2Config(sample_size=700).n_s(ROWS["oscillation"]) == 700
     assert Table2Config().n_s(ROWS["oscillation"]) == 30_000
+    assert Table2Config().budget == 400 and Table2Config().n_iter is None
+
+
+# ---------------------------------------------------------------------------- intervals
+def _rows(flags: list[int], steps: list[int] | None = None, length: int = 10) -> list[dict]:
+    steps = steps or [0] * len(flags)
+    return [{"length": length, "freezing": bool(f), "stalled": bool(f), "success": not f,
+             "collision": False, "oscillating_steps": s, "reversal_steps": s,
+             "mean_abs_delta_omega": 0.1 * s} for f, s in zip(flags, steps, strict=True)]
+
+
+def test_pooled_metrics_are_ratios_of_episode_sums() -> None:
+    rows = _rows([1, 0, 0, 1], steps=[0, 5, 10, 5], length=10)
+    assert pooled_value(rows, "freezing_rate") == 0.5
+    assert pooled_value(rows, "reversal_oscillation_rate") == pytest.approx(20 / 40)
+    assert pooled_value(rows, "reversal_oscillating_episode_rate") == 0.75
+    assert pooled_value(rows, "mean_abs_delta_omega") == pytest.approx(0.5)
+    assert pooled_value([{"length": 3, "stalled": None}], "stall_rate") is None
+    with pytest.raises(ValueError, match="Did you mean .freezing_rate."):
+        pooled_value(rows, "freezing_rat")
+
+
+def test_paired_bootstrap_is_seeded_and_brackets_the_pooled_values() -> None:
+    rng = np.random.default_rng(3)
+    before = [_rows(list(rng.integers(0, 2, 50))) for _ in range(3)]
+    after = [_rows(list((rng.random(50) < 0.1).astype(int))) for _ in range(3)]
+    b = paired_bootstrap(before, after, "freezing_rate", n_resamples=400)
+    assert b == paired_bootstrap(before, after, "freezing_rate", n_resamples=400)
+    flat_b = [r for rows in before for r in rows]
+    flat_a = [r for rows in after for r in rows]
+    assert b["M1"]["value"] == pooled_value(flat_b, "freezing_rate")
+    assert b["M2"]["value"] == pooled_value(flat_a, "freezing_rate")
+    cut = (b["M1"]["value"] - b["M2"]["value"]) / b["M1"]["value"]
+    assert b["cut"]["value"] == pytest.approx(cut)
+    for key in ("M1", "M2", "cut"):
+        assert b[key]["lo"] <= b[key]["value"] <= b[key]["hi"]
+    assert b["M1"]["hi"] < b["M1"]["value"] + 0.15 and b["n_episodes"] == 150
+    never = paired_bootstrap([_rows([0, 0])], [_rows([0, 0])], "freezing_rate", n_resamples=50)
+    assert never["M1"]["value"] == 0.0 and never["cut"]["value"] is None  # M1 = 0: undefined
+    with pytest.raises(ValueError, match="episodes before"):
+        paired_bootstrap([_rows([0, 1])], [_rows([0])], "freezing_rate")
+
+
+def test_t_interval_over_seeds() -> None:
+    t = t_interval([10.0, 12.0, 14.0])
+    assert t["mean"] == 12.0 and t["n"] == 3
+    assert t["hi"] - t["mean"] == pytest.approx(4.302653 * 2.0 / np.sqrt(3), rel=1e-5)
+    assert t_interval([5.0]) == {"mean": 5.0, "lo": 5.0, "hi": 5.0, "n": 1}
+    assert t_interval([None])["mean"] is None
 
 
 def test_the_command_line_builds_the_config(tmp_path) -> None:
@@ -194,7 +252,7 @@ def test_a_tiny_run_writes_the_report(tmp_path) -> None:
     for row in ("freezing", "oscillation"):
         entry = data["per_seed"][row]["0"]
         assert entry["scenarios"] == ROWS[row].scenarios(result.curriculum)
-        assert len(entry["candidates"]) == (18 if row == "freezing" else 8)
+        assert len(entry["candidates"]) == (18 if row == "freezing" else 12)
         det = set(range(entry["detection_seeds"][0], entry["detection_seeds"][1] + 1))
         held = set(range(entry["heldout_seeds"][0], entry["heldout_seeds"][1] + 1))
         assert det and held and not det & held
@@ -203,6 +261,16 @@ def test_a_tiny_run_writes_the_report(tmp_path) -> None:
             continue
         assert fix["N+"] == len(fix["nodes_changed"]) + len(fix["nodes_added"]) > 0
         assert fix["before"]["n_episodes"] == fix["after"]["n_episodes"] == 4
+        for part in ("before", "after"):  # the kept rows give the fix report's numbers
+            rows = fix["episodes"][part]
+            assert len(rows) == 4
+            for m in ("freezing_rate", "stall_rate", "reversal_oscillation_rate",
+                      "oscillation_rate", "mean_abs_delta_omega"):
+                assert pooled_value(rows, m) == pytest.approx(fix[part][m]), m
+        assert set(fix["efficiency"]) == set(BEHAVIOUR_METRICS[ROWS[row].behaviour])
+        assert fix["n_leaves"]["before"] == (fix["N1"] + 1) // 2
+        pooled = data["aggregate"][row]["pooled"][entry["target_metric"]]
+        assert pooled["n_episodes"] == 4
         with gzip.open(out / "trees" / f"{row}-seed0-fixed.dot.gz", "rt") as fh:
             dot = fh.read()
         assert dot.startswith("digraph") and "penwidth" in dot
@@ -212,8 +280,14 @@ def test_a_tiny_run_writes_the_report(tmp_path) -> None:
         assert (out / "trees" / f"{row}-seed0-original.json.gz").is_file()
     # the spinning expert makes zero-linear leaves, so the freezing grid changes something
     assert any(c["n_plus"] > 0 for c in data["per_seed"]["freezing"]["0"]["candidates"])
+    assert data["per_seed"]["oscillation"]["0"]["target_metric"] == "reversal_oscillation_rate"
     readme = (out / "README.md").read_text()
     assert "table2 ..." in readme and "## Table II" in readme and "paper" in readme
+    assert "## How local the fixes are" in readme and "`stall_rate`" in readme
+    # the report is rebuilt from results.json alone, to the same text
+    (out / "README.md").write_text("stale")
+    rewrite_report(out)
+    assert (out / "README.md").read_text() == readme
     with pytest.raises(ReportError, match="pass --overwrite"):
         run_table2(config, expert=spin_or_steer_expert(), verbose=False)
     # with overwrite, the report is replaced and other files in the folder are kept

@@ -9,9 +9,11 @@ Every number comes from trees that MSVIPER distilled from the trained expert, ne
 hand-built tree. For every distillation seed ``s`` and every row of :data:`ROWS`, top to bottom
 (:func:`run_table2`):
 
-1. **distil** with the ``msviper`` preset and seed ``s``: N iterations of M expert trajectories
-   on every stage of the scenario list E, ``n_s`` samples per tree, the best of all candidates
-   by ``n_cv`` trials. E is the env's curriculum, plus, for the ``freezing+stress`` row, the
+1. **distil** with the ``msviper`` preset and seed ``s`` (DAgger per stage, linear stage
+   weights, its default capacity of 128 leaves): a budget of 400 expert-labelled trajectories
+   (M per iteration, N = budget / (M x |E|) iterations on every stage of the scenario list E;
+   ``n_iter`` replaces the budget), ``n_s`` samples per tree, the best of all candidates by
+   ``n_cv`` trials on the final stage. E is the env's curriculum, plus, for the ``freezing+stress`` row, the
    stress stage ``blockade`` (MSVIPER's own multi-scenario idea applied to the stage in which
    freezing shows). ``n_s`` is the paper's for each row (5,000 freezing, 30,000 oscillation);
 2. **choose the plugin options on detection seeds**: every candidate of the row's grid
@@ -29,11 +31,17 @@ hand-built tree. For every distillation seed ``s`` and every row of :data:`ROWS`
    held-out episodes of every curriculum and stress scenario, and what the frozen and
    oscillating episodes look like (:func:`freeze_anatomy`, :func:`oscillation_coverage`).
 
-The target metrics are the detectors' own: the freezing rate (share of episodes that time out
-without success or collision) and the oscillation rate (share of timesteps inside oscillating
-5-action windows, ``C_osc``'s first form). For oscillation the report also gives the share of
-episodes with any oscillation (the efficiency section's "% of trials where oscillation occurs")
-and the mean ``|Δω|`` (``C_osc``'s second form), each with its own e_O and e_R.
+The target metrics (:data:`~msviper_gym.experiments.table2.rows.BEHAVIOUR_METRICS`, the first of
+each): for freezing the paper's freezing rate (share of episodes that time out without success
+or collision), reported beside the stall rate (no translation for 3 s); for oscillation the
+share of timesteps turning back and forth (:func:`msviper_gym.metrics.reversal_mask`: two turn
+reversals of at least ω_max within 10 steps), reported beside the share of episodes that do,
+both forms of the paper's ``C_osc`` with the authors' 5-action sign rule (share of timesteps,
+share of episodes) and the mean ``|Δω|`` (``C_osc``'s second form), each with its own M1, M2,
+cut, e_O and e_R. The held-out episodes' rows are kept, so the report gives every M1, M2 and
+cut pooled over seeds with a 95% paired bootstrap interval
+(:mod:`~msviper_gym.experiments.table2.intervals`), and :func:`rewrite_report` rebuilds the
+summaries and README from ``results.json`` alone.
 
 Seeds: detection episodes of distillation seed ``s`` are reset with
 ``DETECTION_SEED_BASE + 10_000 s + k``, held-out ones with ``HELDOUT_SEED_BASE + 10_000 s + k``
@@ -47,6 +55,7 @@ figures, the rows, the metrics kept), :mod:`~msviper_gym.experiments.table2.conf
 and result), :mod:`~msviper_gym.experiments.table2.search` (option grids and the choice),
 :mod:`~msviper_gym.experiments.table2.measure` (episodes, summaries, efficiency, anatomy),
 :mod:`~msviper_gym.experiments.table2.findings` (statistics and statements),
+:mod:`~msviper_gym.experiments.table2.intervals` (95% intervals),
 :mod:`~msviper_gym.experiments.table2.readme` (the report) and
 :mod:`~msviper_gym.experiments.table2.run` (the pipeline and its command line).
 """
@@ -56,8 +65,17 @@ from __future__ import annotations
 
 from msviper_gym.experiments.table2.config import Table2Config, Table2Error, Table2Result
 from msviper_gym.experiments.table2.findings import findings, summarize_values
+from msviper_gym.experiments.table2.intervals import paired_bootstrap, pooled_value, t_interval
 from msviper_gym.experiments.table2.measure import freeze_anatomy, oscillation_coverage
-from msviper_gym.experiments.table2.rows import METRICS, PAPER_TABLE2, ROWS, TAIL_STEPS, RowSpec
+from msviper_gym.experiments.table2.readme import load_result, rewrite_report
+from msviper_gym.experiments.table2.rows import (
+    BEHAVIOUR_METRICS,
+    METRICS,
+    PAPER_TABLE2,
+    ROWS,
+    TAIL_STEPS,
+    RowSpec,
+)
 from msviper_gym.experiments.table2.run import build_parser, config_from_args, main, run_table2
 from msviper_gym.experiments.table2.search import (
     freezing_grid,
@@ -79,6 +97,7 @@ HELDOUT_SEED_BASE = TABLE2_HELDOUT.start
 SEED_STRIDE = TABLE2_STRIDE
 
 __all__ = [
+    "BEHAVIOUR_METRICS",
     "DETECTION_SEED_BASE",
     "HELDOUT_SEED_BASE",
     "METRICS",
@@ -97,10 +116,15 @@ __all__ = [
     "freeze_anatomy",
     "freezing_grid",
     "heldout_seeds",
+    "load_result",
     "main",
     "oscillation_coverage",
     "oscillation_grid",
+    "paired_bootstrap",
+    "pooled_value",
+    "rewrite_report",
     "run_table2",
     "select_candidate",
     "summarize_values",
+    "t_interval",
 ]

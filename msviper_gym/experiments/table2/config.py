@@ -40,6 +40,12 @@ class Table2Config(RunSpec):
 
     Parameters
     ----------
+    budget:
+        Expert-labelled trajectories of each distillation (the ``msviper`` preset's shared
+        budget, default 400: N = budget / (M x |E|) iterations per stage).
+    n_iter:
+        N iterations per stage; given, it replaces the budget (default ``None``: N from the
+        budget).
     sample_size:
         n_s of every row; ``None`` (the default): each row's own, the paper's (5,000 freezing,
         30,000 oscillation).
@@ -62,6 +68,12 @@ class Table2Config(RunSpec):
 
     error: ClassVar[type[RunSpecError]] = Table2Error
 
+    n_iter: int | None = setting(  # type: ignore[assignment]
+        None, "iterations per stage N, replacing the budget (default: budget / (M x |E|))",
+        check="positive_int_or_none", parse=positive_int, metavar="N")
+    budget: int | None = setting(
+        400, "expert-labelled trajectories per distillation, the msviper preset's shared "
+        "budget (default 400)", check="positive_int_or_none", parse=positive_int, metavar="B")
     sample_size: int | None = setting(
         None, "samples per tree n_s of every row (default: each row's, the paper's: 5000 "
         "freezing, 30000 oscillation)", check="positive_int_or_none", parse=positive_int,
@@ -101,6 +113,11 @@ class Table2Config(RunSpec):
         """The n_e values within the detection episodes, and every seed's detection and
         held-out seeds inside their ranges."""
         from msviper_gym.seeds import SeedRangeError, detection_seeds, heldout_seeds
+
+        if self.budget is None and self.n_iter is None:
+            raise Table2Error(
+                "give budget or n_iter (both are None): a budget sets N as budget / (M x |E|)"
+            )
 
         if any(n > self.n_detection_episodes for n in self.oscillation_detection_episodes):
             raise Table2Error(

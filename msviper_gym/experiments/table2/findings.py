@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from msviper_gym.experiments.table2.rows import PAPER_TABLE2, ROWS, TAIL_STEPS
+from msviper_gym.experiments.table2.intervals import paired_bootstrap, t_interval
+from msviper_gym.experiments.table2.rows import BEHAVIOUR_METRICS, PAPER_TABLE2, ROWS, TAIL_STEPS
 from msviper_gym.experiments.table2.text import options_text, pct
 from msviper_gym.report import fmt_summary
 
@@ -63,21 +64,46 @@ def row_values(entry: Mapping[str, Any], metric: str | None = None) -> dict[str,
 
 
 def aggregate(result: Table2Result) -> dict[str, dict[str, Any]]:
-    """Per row (and per extra oscillation metric): :func:`summarize_values` of every key."""
+    """Per row, and per further measure of its behaviour (``"<row>:<metric>"``, the
+    :data:`~msviper_gym.experiments.table2.rows.BEHAVIOUR_METRICS` after the target):
+    :func:`summarize_values` of every key over seeds; and, where the held-out episodes were
+    kept, ``"pooled"``: M1, M2 and the cut over the episodes of every seed with 95% bootstrap
+    intervals (:func:`~msviper_gym.experiments.table2.intervals.paired_bootstrap`), and
+    ``"intervals"``: the Student-t 95% interval over seeds of N1, N+, M1, M2 and the cut."""
     out: dict[str, dict[str, Any]] = {}
     for row_name, seeds in result.per_seed.items():
-        metrics = [None]
-        if ROWS[row_name].behaviour == "oscillation":
-            metrics += ["oscillating_episode_rate", "mean_abs_delta_omega"]
-        for metric in metrics:
-            label = row_name if metric is None else f"{row_name}:{metric}"
+        behaviour = ROWS[row_name].behaviour
+        fixed = [seeds[s]["fix"] for s in sorted(seeds) if seeds[s].get("fix")]
+        kept = [f for f in fixed if f.get("episodes")]
+        for i, metric in enumerate(BEHAVIOUR_METRICS[behaviour]):
+            label = row_name if i == 0 else f"{row_name}:{metric}"
             per = [row_values(seeds[s], metric) for s in sorted(seeds)]
             out[label] = {k: summarize_values([p[k] for p in per]) for k in AGG_KEYS}
             out[label]["n_s"] = result.config.n_s(ROWS[row_name])
+            out[label]["metric"] = metric
+            out[label]["intervals"] = {k: t_interval([p[k] for p in per])
+                                       for k in ("N1", "N+", "M1", "M2", "cut")}
+            if kept and len(kept) == len(fixed):
+                out[label]["pooled"] = {
+                    m: paired_bootstrap([f["episodes"]["before"] for f in kept],
+                                        [f["episodes"]["after"] for f in kept], m)
+                    for m in (metric, "success_rate", "collision_rate")
+                }
     return out
 
 
 # ---------------------------------------------------------------------------- findings
+#: How the statements name each measure.
+_TARGET_TEXT = {
+    "freezing_rate": "freezing rate (time-outs without success or collision)",
+    "stall_rate": "stall rate (episodes with no translation for 3 s)",
+    "reversal_oscillation_rate": "share of timesteps turning back and forth (reversal rule)",
+    "reversal_oscillating_episode_rate": "share of episodes turning back and forth",
+    "oscillation_rate": "sign-rule oscillation, share of timesteps (C_osc, first form)",
+    "oscillating_episode_rate": "share of episodes with sign-rule oscillation (\"% of trials\")",
+    "mean_abs_delta_omega": "mean |Δω| in rad/s (C_osc, second form)",
+}
+
 def findings(result: Table2Result) -> list[str]:
     """Plain statements computed from the results (whatever they say)."""
     out: list[str] = []
@@ -95,8 +121,7 @@ def findings(result: Table2Result) -> list[str]:
         met = [s for s in fixed
                if (seeds[s]["fix"]["efficiency"][seeds[s]["target_metric"]]["cut"] or 0) >= 0.9
                and seeds[s]["fix"]["success_change"] >= -drop - 1e-9]
-        metric = "freezing rate" if row.behaviour == "freezing" else \
-            "oscillation rate (share of timesteps)"
+        metric = _TARGET_TEXT[seeds[fixed[0]]["target_metric"]]
         cuts = [seeds[s]["fix"]["efficiency"][seeds[s]["target_metric"]]["cut"] for s in fixed]
         cut_text = "undefined (M1 = 0)" if cut is None else (
             f"{100 * cut:.0f}%; per seed " + ", ".join(
@@ -174,24 +199,35 @@ def findings(result: Table2Result) -> list[str]:
                        + "; ".join(f"seed {s}: `{options_text(o)}`" for s, o in zip(fixed, opts,
                                                                                   strict=True)))
         else:
-            alt = result.aggregate.get(f"{row_name}:oscillating_episode_rate", {})
-            dw = result.aggregate.get(f"{row_name}:mean_abs_delta_omega", {})
-            if alt and alt["M1"]["mean"] is not None:
-                out.append(
-                    f"`{row_name}`: episodes with any oscillation {pct(alt['M1']['mean'])} → "
-                    f"{pct(alt['M2']['mean'])} (the paper: 96% → 6%); mean |Δω| "
-                    f"{dw['M1']['mean']:.3f} → {dw['M2']['mean']:.3f}.")
-            cov = [seeds[s]["anatomy"]["after"]["share_at_nodes"] for s in fixed]
-            cov = [c for c in cov if c is not None]
-            slow = [seeds[s]["anatomy"]["after"]["share_slow_turns"] for s in fixed]
-            slow = [c for c in slow if c is not None]
-            if cov:
-                out.append(
-                    f"`{row_name}`: after the fix, {100 * np.mean(cov):.0f}% of the oscillating "
-                    "held-out steps are taken at leaves the fix slowed and "
-                    f"{100 * np.mean(slow):.0f}% use a slowed (0.4) turn: Algorithm 5 keeps "
-                    "each action's turn direction, and the 5-action rule counts directions, not "
-                    "magnitudes.")
+            for metric in BEHAVIOUR_METRICS[row.behaviour][1:]:
+                a = result.aggregate.get(f"{row_name}:{metric}", {})
+                pooled = (a.get("pooled") or {}).get(metric)
+                if pooled and pooled["M1"]["value"] is not None:
+                    fmt_v = (lambda v: f"{v:.3f}") if metric == "mean_abs_delta_omega" else pct
+                    cut = pooled["cut"]
+                    out.append(
+                        f"`{row_name}`: {_TARGET_TEXT[metric]} {fmt_v(pooled['M1']['value'])} → "
+                        f"{fmt_v(pooled['M2']['value'])} (pooled over seeds; cut "
+                        + ("n/a" if cut["value"] is None else
+                           f"{100 * cut['value']:.0f}% [{100 * cut['lo']:.0f}%, "
+                           f"{100 * cut['hi']:.0f}%]") + ").")
+            for rule, prefix, why in (
+                    ("sign", "", "the 5-action rule counts turn directions, which Algorithm 5 "
+                                 "keeps"),
+                    ("reversal", "reversal_", "the reversal rule needs a full-speed turn on "
+                                              "one side of each reversal")):
+                cov = [seeds[s]["anatomy"].get(f"{prefix}after", {}).get("share_at_nodes")
+                       for s in fixed]
+                cov = [c for c in cov if c is not None]
+                slow = [seeds[s]["anatomy"].get(f"{prefix}after", {}).get("share_slow_turns")
+                        for s in fixed]
+                slow = [c for c in slow if c is not None]
+                if cov:
+                    out.append(
+                        f"`{row_name}`: after the fix, of the held-out steps that still "
+                        f"oscillate by the {rule} rule, {100 * np.mean(cov):.0f}% are taken at "
+                        f"leaves the fix slowed and {100 * np.mean(slow):.0f}% use a slowed "
+                        f"(0.4) turn ({why}).")
             opts = [seeds[s]["fix"]["options"] | {"n_e": seeds[s]["fix"]["n_detection_episodes"]}
                     for s in fixed]
             out.append(f"`{row_name}`: options chosen on the detection seeds: "
@@ -260,28 +296,39 @@ def analysis(result: Table2Result) -> list[str]:
                      f"{fmt_summary(a['success_before'], 'percent')} → {fmt_summary(a['success_after'], 'percent')}.")
             out.append(text)
         else:
-            alt = result.aggregate[f"{r}:oscillating_episode_rate"]
-            dw = result.aggregate[f"{r}:mean_abs_delta_omega"]
-            cov = [e["anatomy"]["after"]["share_at_nodes"] for e in entries
-                   if e["anatomy"]["after"]["share_at_nodes"] is not None]
+            def pooled(metric: str, part: str, r: str = r) -> str:
+                label = r if metric == BEHAVIOUR_METRICS["oscillation"][0] else f"{r}:{metric}"
+                p = (result.aggregate.get(label, {}).get("pooled") or {}).get(metric)
+                if not p or p[part]["value"] is None:
+                    return "n/a"
+                v = p[part]["value"]
+                return f"{v:.3f}" if metric == "mean_abs_delta_omega" else pct(v)
+
             slowed = [e["anatomy"]["n_slowed_leaves"] for e in entries]
-            text = (f"- **`{r}`** (tree over {e_text}): in `{row.scenario}` the tree "
-                    f"oscillates in {fmt_summary(a['M1'], 'percent')} of timesteps and "
-                    f"{fmt_summary(alt['M1'], 'percent')} of episodes (paper {100 * paper['M1']:.0f}%; "
-                    f"expert {pct(ex.get('oscillation_rate'))} of timesteps, "
-                    f"{pct(ex.get('oscillating_episode_rate'))} of episodes). After the fix: "
-                    f"{fmt_summary(a['M2'], 'percent')} of timesteps, {fmt_summary(alt['M2'], 'percent')} of episodes, "
-                    f"mean |Δω| {fmt_summary(dw['M1'])} → {fmt_summary(dw['M2'])}. Algorithm 5 gives a leaf the "
-                    "reduced-magnitude counterpart of its action, which turns the same way "
-                    "(|ω| 1.0 → 0.4), while the oscillation rule looks only at turn directions: "
-                    "a slowed leaf still counts as oscillating unless the slower motion changes "
-                    "the path. What the edit lowers directly is |Δω|.")
-            if cov:
-                text += (f" After the fix {100 * float(np.mean(cov)):.0f}% of the oscillating "
-                         "held-out steps are still taken at the slowed leaves.")
+            chosen = [e["fix"]["options"].get("predicate", "sign") for e in entries]
+            text = (
+                f"- **`{r}`** (tree over {e_text}): in `{row.scenario}` the trees turn back "
+                f"and forth in {pooled('reversal_oscillation_rate', 'M1')} of timesteps and "
+                f"{pooled('reversal_oscillating_episode_rate', 'M1')} of episodes (expert "
+                f"{pct(ex.get('reversal_oscillation_rate'))} of timesteps, "
+                f"{pct(ex.get('reversal_oscillating_episode_rate'))} of episodes); by the "
+                f"authors' sign rule {pooled('oscillation_rate', 'M1')} of timesteps and "
+                f"{pooled('oscillating_episode_rate', 'M1')} of episodes (paper "
+                f"{100 * paper['M1']:.0f}% of trials; expert "
+                f"{pct(ex.get('oscillation_rate'))}, {pct(ex.get('oscillating_episode_rate'))}"
+                f"). After the fix: back-and-forth {pooled('reversal_oscillation_rate', 'M2')} "
+                f"of timesteps and {pooled('reversal_oscillating_episode_rate', 'M2')} of "
+                f"episodes; sign rule {pooled('oscillation_rate', 'M2')} and "
+                f"{pooled('oscillating_episode_rate', 'M2')}; mean |Δω| "
+                f"{pooled('mean_abs_delta_omega', 'M1')} → "
+                f"{pooled('mean_abs_delta_omega', 'M2')} rad/s. The option choice took the "
+                f"{', '.join(sorted(set(chosen)))} predicate for the detector "
+                f"({', '.join(chosen)} by seed). Algorithm 5 gives a leaf the reduced-magnitude "
+                "counterpart of its action, which turns the same way (|ω| 1.0 → 0.4): the sign "
+                "rule cannot see that, the reversal rule and |Δω| can.")
             n1 = a["N1"]["mean"]
             if n1 is not None:
                 text += (f" The fix slowed {np.mean(slowed):.0f} leaves on average in trees of "
-                         f"{n1:.0f} nodes (paper: 11 of {paper['N1']}).")
+                         f"{n1:.0f} nodes (paper: N+ {paper['N+']} of {paper['N1']:,} nodes).")
             out.append(text)
     return out

@@ -11,6 +11,8 @@ import numpy as np
 from msviper_gym.experiments.table2.rows import METRICS, TAIL_STEPS
 
 __all__ = [
+    "ROW_KEYS",
+    "episode_rows",
     "evaluate_metrics",
     "fix_efficiency",
     "freeze_anatomy",
@@ -35,10 +37,25 @@ def record_episodes(policy: Any, env_id: str, scenario: str, seeds: Sequence[int
 
 def summarize_episodes(episodes: Sequence[Any], table: Any) -> dict[str, Any]:
     """The :data:`METRICS` of ``episodes`` (run with the action ``table``)."""
-    from msviper_gym.evaluation import episode_metrics, summarize
+    from msviper_gym.evaluation import summarize
 
-    s = summarize([episode_metrics(ep, table.fractions[:, 1]) for ep in episodes])
+    s = summarize(episode_rows(episodes, table))
     return {k: s.get(k) for k in METRICS}
+
+
+#: What :func:`episode_rows` keeps of each episode's metrics.
+ROW_KEYS = ("seed", "length", "success", "collision", "freezing", "stalled", "longest_stall",
+            "oscillating_steps", "reversal_steps", "mean_abs_delta_omega")
+
+
+def episode_rows(episodes: Sequence[Any], table: Any, keys: Sequence[str] | None = None
+                 ) -> list[dict[str, Any]]:
+    """Each episode's metrics (:func:`~msviper_gym.metrics.episode_metrics` with the action
+    ``table``), all of them or only ``keys``."""
+    from msviper_gym.evaluation import episode_metrics
+
+    rows = [episode_metrics(ep, table.fractions[:, 1], table.fractions[:, 0]) for ep in episodes]
+    return rows if keys is None else [{k: r.get(k) for k in keys} for r in rows]
 
 
 def evaluate_metrics(policy: Any, env_id: str, scenario: str, seeds: range) -> dict[str, Any]:
@@ -130,17 +147,22 @@ def freeze_anatomy(
 
 
 def oscillation_coverage(episodes: Sequence[Any], tree: Any, nodes: set[int],
-                         table: Any) -> dict[str, Any]:
+                         table: Any, rule: str = "sign") -> dict[str, Any]:
     """Of the oscillating steps of ``episodes`` (run by ``tree``), the share taken at ``nodes``
-    (say, the leaves a fix slowed), and the share with a slowed (0.4) turn."""
-    from msviper_gym.evaluation import oscillation_mask
+    (say, the leaves a fix slowed), and the share with a slowed (0.4) turn. ``rule``: which
+    steps oscillate, ``"sign"`` (the 5-action rule, :func:`~msviper_gym.metrics.oscillation_mask`)
+    or ``"reversal"`` (:func:`~msviper_gym.metrics.reversal_mask`)."""
+    from msviper_gym.evaluation import oscillation_mask, reversal_mask
 
+    if rule not in ("sign", "reversal"):
+        raise ValueError(f"rule must be 'sign' or 'reversal', got {rule!r}")
+    marker = oscillation_mask if rule == "sign" else reversal_mask
     ang = table.fractions[:, 1]
     n_osc = at_nodes = slow = 0
     for ep in episodes:
         if ep.length == 0 or ep.obs is None:
             continue
-        mask = oscillation_mask(ang[ep.actions])
+        mask = marker(ang[ep.actions])
         if not mask.any():
             continue
         leaves = tree.apply(np.asarray(ep.obs).reshape(ep.length, -1))

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-__all__ = ["METRICS", "PAPER_TABLE2", "ROWS", "TAIL_STEPS", "RowSpec"]
+__all__ = ["BEHAVIOUR_METRICS", "METRICS", "PAPER_TABLE2", "ROWS", "TAIL_STEPS", "RowSpec"]
 
 PAPER_TABLE2: dict[str, dict[str, float]] = {
     "freezing": {"n_s": 5000, "N1": 319, "N2": 319, "N+": 12, "M1": 1.00, "M2": 0.05,
@@ -21,7 +21,15 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
 #: Metrics kept from every evaluation.
 METRICS = ("n_episodes", "success_rate", "collision_rate", "freezing_rate", "timeout_rate",
            "oscillation_rate", "oscillating_episode_rate", "mean_abs_delta_omega",
-           "reward_per_timestep", "mean_length")
+           "reward_per_timestep", "mean_length", "reversal_oscillation_rate",
+           "reversal_oscillating_episode_rate", "stall_rate")
+#: Per behaviour: the target metric (what the option choice lowers) and every measure of the
+#: behaviour reported with its own M1, M2, cut, e_O and e_R.
+BEHAVIOUR_METRICS: dict[str, tuple[str, ...]] = {
+    "freezing": ("freezing_rate", "stall_rate"),
+    "oscillation": ("reversal_oscillation_rate", "reversal_oscillating_episode_rate",
+                    "oscillation_rate", "oscillating_episode_rate", "mean_abs_delta_omega"),
+}
 #: Steps at the end of a frozen episode that :func:`freeze_anatomy` looks at.
 TAIL_STEPS = 100
 

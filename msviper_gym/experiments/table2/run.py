@@ -17,6 +17,8 @@ from msviper_gym.experiments.spec import add_arguments, command_line, from_argum
 from msviper_gym.experiments.table2.config import Table2Config, Table2Error, Table2Result
 from msviper_gym.experiments.table2.findings import aggregate, findings
 from msviper_gym.experiments.table2.measure import (
+    ROW_KEYS,
+    episode_rows,
     evaluate_metrics,
     fix_efficiency,
     freeze_anatomy,
@@ -26,7 +28,7 @@ from msviper_gym.experiments.table2.measure import (
     summarize_episodes,
 )
 from msviper_gym.experiments.table2.readme import write_report
-from msviper_gym.experiments.table2.rows import METRICS, ROWS
+from msviper_gym.experiments.table2.rows import BEHAVIOUR_METRICS, METRICS, ROWS
 from msviper_gym.experiments.table2.search import (
     freezing_grid,
     oscillation_grid,
@@ -119,9 +121,11 @@ def run_table2(
             # 1. distil
             if key not in distilled:
                 t0 = time.perf_counter()
+                size = ({"n_iter": config.n_iter, "budget": None} if config.n_iter is not None
+                        else {"budget": config.budget})
                 d = make_distiller("msviper", scenarios=scenarios, sample_size=config.n_s(row),
-                                   n_iter=config.n_iter, n_trajectories=config.n_trajectories,
-                                   n_eval_episodes=config.n_eval_episodes, seed=seed)
+                                   n_trajectories=config.n_trajectories,
+                                   n_eval_episodes=config.n_eval_episodes, seed=seed, **size)
                 d.fit(expert_obj, env_id=config.env_id)
                 used = set().union(*distiller_seeds(d))
                 longest = max(config.n_test_episodes, config.n_side_episodes,
@@ -136,7 +140,7 @@ def run_table2(
                               f"({time.perf_counter() - t0:.0f} s)")
             d, fit_seconds, n_used = distilled[key]
             tree = d.tree_
-            target = "freezing_rate" if row.behaviour == "freezing" else "oscillation_rate"
+            target = BEHAVIOUR_METRICS[row.behaviour][0]
             # 2. choose the options on the detection seeds
             t0 = time.perf_counter()
             base_fix = evaluate_metrics(tree, config.env_id, row.scenario, det)
@@ -196,8 +200,7 @@ def run_table2(
             before = {k: report.before.get(k) for k in METRICS}
             after = {k: report.after.get(k) for k in METRICS}
             effs = {m: fix_efficiency(before[m], after[m], mod.n_plus, mod.n1)
-                    for m in (target, *(("oscillating_episode_rate", "mean_abs_delta_omega")
-                                        if row.behaviour == "oscillation" else ()))}
+                    for m in BEHAVIOUR_METRICS[row.behaviour]}
             highlight = sorted(set(mod.diff.changed) | set(mod.diff.added))
             entry["fix"] = {
                 "options": pick["options"], "n_detection_episodes": n_e,
@@ -217,6 +220,10 @@ def run_table2(
             entry["per_scenario"] = rates
             eps_before = record_episodes(tree, config.env_id, row.scenario, test, record_obs=True)
             eps_after = record_episodes(mod.tree, config.env_id, row.scenario, test, record_obs=True)
+            entry["fix"]["episodes"] = {"before": episode_rows(eps_before, table, ROW_KEYS),
+                                        "after": episode_rows(eps_after, table, ROW_KEYS)}
+            entry["fix"]["n_leaves"] = {"before": int(tree.n_leaves),
+                                        "after": int(mod.tree.n_leaves)}
             if row.behaviour == "freezing":
                 default = detect_tree(tree, "freezing", actions=table)
                 flagged = {"flagged_by_paper_defaults": set(default.nodes),
@@ -237,6 +244,10 @@ def run_table2(
                 entry["anatomy"] = {
                     "before": oscillation_coverage(eps_before, tree, flagged_leaves, table),
                     "after": oscillation_coverage(eps_after, mod.tree, slowed, table),
+                    "reversal_before": oscillation_coverage(eps_before, tree, flagged_leaves,
+                                                            table, rule="reversal"),
+                    "reversal_after": oscillation_coverage(eps_after, mod.tree, slowed, table,
+                                                           rule="reversal"),
                     "n_slowed_leaves": len(slowed),
                     "n_split": sum(1 for n in mod.notes.values()
                                    if isinstance(n, Mapping) and n.get("split")),
@@ -265,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_arguments(p, Table2Config)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--rewrite-report", metavar="DIR", default=None,
+                   help="only recompute the summaries and README of the finished run in DIR "
+                        "from its results.json (runs no episode)")
     return p
 
 
@@ -279,6 +293,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run from the command line; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    if args.rewrite_report is not None:
+        from msviper_gym.experiments.table2.readme import rewrite_report
+
+        try:
+            result = rewrite_report(args.rewrite_report)
+        except MsviperError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if not args.quiet:
+            print(f"[table2] report rewritten: {result.out / 'README.md'}", file=sys.stderr)
+        return 0
     config = config_from_args(args)
     python = Path(sys.executable)
     try:

@@ -56,13 +56,14 @@ def freezing_grid(table: Any) -> list[dict[str, Any]]:
 
 
 def oscillation_grid(n_episodes: Sequence[int]) -> list[dict[str, Any]]:
-    """The oscillation candidates: Algorithm 4's ``n_e`` and window ``L`` (5, the rule's own
-    length, or 10) and Algorithm 5's ``z`` (split leaves with non-oscillating visits, or
-    slow the whole leaf)."""
+    """The oscillation candidates: Algorithm 4's ``n_e``, its predicate ``F_O`` with window
+    ``L`` (the authors' sign rule with L = 5, the rule's own length, or 10; the reversal rule
+    with L = 10, the rule's own span) and Algorithm 5's ``z`` (split leaves with
+    non-oscillating visits, or slow the whole leaf)."""
     return [
-        {"options": {"window": window, "z": z}, "n_episodes": int(n)}
+        {"options": {"predicate": predicate, "window": window, "z": z}, "n_episodes": int(n)}
         for n in n_episodes
-        for window in (5, 10)
+        for predicate, window in (("sign", 5), ("sign", 10), ("reversal", 10))
         for z in (False, True)
     ]
 
