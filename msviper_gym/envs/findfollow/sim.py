@@ -84,12 +84,14 @@ def _advance(
     pauses: NDArray[np.int64], prev_action: NDArray[np.int64], scan64: NDArray[np.float64],
     scan32: NDArray[np.float32], goal_obs: NDArray[np.float32], reward: NDArray[np.float64],
     terminated: NDArray[np.bool_], truncated: NDArray[np.bool_], ray: NDArray[np.float64],
+    cand: NDArray[np.float64],
 ) -> None:
     """Detector, goal rule, following, rewards, episode ends and pauses of the ``mask`` rows.
 
     Called after each physics step, and with ``resetting`` after a reset (then only the
     observation side runs: no step is counted, no reward, no pause). ``ray`` is scratch:
-    ``[x, y, heading, cos, sin, fov_lo, step, max_range, out]``.
+    ``[x, y, heading, cos, sin, fov_lo, step, max_range, out]``; ``cand`` scratch rows for the
+    segments near the sight line (at least as many as any world has).
     """
     for b in range(mask.shape[0]):
         if not mask[b]:
@@ -122,11 +124,26 @@ def _advance(
             if d <= qr:
                 visible = True
             else:
+                # only segments whose bounding box meets the sight line's can occlude: copy
+                # those to ``cand`` and cast the one ray against them
+                lo_x = min(px, qx) - 1e-6
+                hi_x = max(px, qx) + 1e-6
+                lo_y = min(py, qy) - 1e-6
+                hi_y = max(py, qy) + 1e-6
+                m = 0
+                for k in range(n_segs[b]):
+                    s = segs[b, k]
+                    if (max(s[0], s[2]) < lo_x or min(s[0], s[2]) > hi_x
+                            or max(s[1], s[3]) < lo_y or min(s[1], s[3]) > hi_y):
+                        continue
+                    for j in range(6):
+                        cand[m, j] = s[j]
+                    m += 1
                 ray[0] = px
                 ray[1] = py
                 ray[2] = pose[b, 2] + ang
                 ray[7] = d
-                cast_scan(ray[0:3], segs[b], n_segs[b], circles[b], n_circles[b], ped_pos[b],
+                cast_scan(ray[0:3], cand, m, circles[b], n_circles[b], ped_pos[b],
                           ped_radius[b], 0, ray[3:4], ray[4:5], ray[5:8], ray[8:9])
                 visible = ray[8] >= d - qr
         fs[b, F_TDIST] = d
@@ -367,6 +384,7 @@ class FindFollowSimulation:
         self.scan = np.zeros((n, self.lidar_spec.n_beams), dtype=np.float32)
         self.goal_obs = np.zeros((n, 2), dtype=np.float32)
         self._ray = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+        self._cand = np.zeros((self.world.segments.shape[1], 6))
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._command = np.zeros((n, 2))
@@ -419,6 +437,8 @@ class FindFollowSimulation:
             self.pauses[i, : len(pauses)] = pauses
             self.consts[i] = self._constants[scenario.name]
             mask[i] = True
+        if self._cand.shape[0] < self.world.segments.shape[1]:  # the world batch grew
+            self._cand = np.zeros((self.world.segments.shape[1], 6))
         self.world.sense(mask, self.robot_params, self.beam_cos, self.beam_sin, self.lidar_params)
         self.prev_action[mask] = STOP_ACTION
         self._run(mask, True, self._stop)
@@ -429,7 +449,7 @@ class FindFollowSimulation:
                  w.n_segments, w.circles, w.n_circles, w.ped_pos, w.ped_vel, w.ped_radius,
                  w.ped_speed, w.ped_waypoints, w.ped_wp_index, self.consts, self.fs, self.ints,
                  self.pauses, self.prev_action, w.scan, self.scan, self.goal_obs, self._reward,
-                 self._terminated, self._truncated, self._ray)
+                 self._terminated, self._truncated, self._ray, self._cand)
         w.goal[mask] = self.fs[mask, F_GOAL_X:F_GOAL_Y + 1]
 
     def step(
