@@ -4,7 +4,7 @@ The building blocks of the reports that ``msviper demo`` and ``msviper experimen
 function does one thing and takes plain data (dicts, lists, arrays), so a report can be rebuilt
 from the JSON it saved:
 
-* text: :func:`fmt`, :func:`fmt_mean_std`, :func:`fmt_summary`, :func:`markdown_table`
+* text: :func:`fmt`, :func:`fmt_mean_std`, :func:`fmt_interval`, :func:`fmt_summary`, :func:`markdown_table`
   (``None`` and NaN cells read ``n/a`` everywhere);
 * the report folder: :func:`prepare_output_dir`;
 * data files: :func:`to_jsonable`, :func:`write_json`, :func:`write_csv`, :func:`write_text`,
@@ -13,7 +13,9 @@ from the JSON it saved:
   :class:`~msviper_gym.tree.DecisionTree`);
 * plots (matplotlib, drawn on an Agg canvas, never through ``pyplot``):
   :func:`plot_learning_curves` (tree size and reward against samples, from a distiller's
-  ``history_``, one or several seeds per method);
+  ``history_``, one or several seeds per method); :func:`plot_interval_curves` (curves with
+  95% bands and horizontal reference lines, e.g. reward against capacity);
+  :func:`plot_tree_top` (the top levels of a tree, splits and actions, as a picture);
 * trajectories: :func:`record_trajectory` runs one episode and keeps the robot's path, the
   pedestrians' tracks and a few rendered frames; :func:`plot_trajectory` draws one policy's
   episode (the env's own ``rgb_array`` frame as background, the path on top, a strip of frames
@@ -46,16 +48,20 @@ __all__ = [
     "ReportError",
     "Trajectory",
     "fmt",
+    "fmt_interval",
     "fmt_mean_std",
     "fmt_summary",
     "frame_extent",
     "markdown_table",
+    "plot_interval_curves",
     "plot_learning_curves",
     "plot_trajectories",
     "plot_trajectory",
+    "plot_tree_top",
     "prepare_output_dir",
     "record_trajectory",
     "to_jsonable",
+    "tree_top_layout",
     "write_csv",
     "write_gzip_text",
     "write_json",
@@ -118,6 +124,18 @@ def fmt_mean_std(values: Sequence[Any], kind: str = "float", digits: int = 3) ->
     if kind == "int":
         return f"{mean:.0f} ± {std:.0f}"
     return f"{fmt(mean, kind, digits)} ± {fmt(std, kind, digits)}"
+
+
+def fmt_interval(
+    mean: Any, lo: Any, hi: Any, kind: str = "float", digits: int = 3
+) -> str:
+    """``"mean [lo, hi]"`` (an interval around a mean), in :func:`fmt`'s ``kind``; without
+    bounds the mean alone, without a mean ``"n/a"``."""
+    if mean is None:
+        return "n/a"
+    if lo is None or hi is None:
+        return fmt(mean, kind, digits)
+    return f"{fmt(mean, kind, digits)} [{fmt(lo, kind, digits)}, {fmt(hi, kind, digits)}]"
 
 
 def fmt_summary(summary: Mapping[str, Any], kind: str = "float", digits: int = 3) -> str:
@@ -384,6 +402,140 @@ def plot_learning_curves(
         ax.grid(True, alpha=0.3)
     ax_nodes.legend(fontsize=8, loc="lower right")  # sizes grow: the corner stays free
     ax_nodes.set_title(title or "Tree size and reward against samples")
+    return _save(fig, path)
+
+
+#: One curve of :func:`plot_interval_curves`: x values, means, and lower/upper bounds (``None``
+#: for no band).
+Curve = tuple[Sequence[float], Sequence[float], Sequence[Any] | None, Sequence[Any] | None]
+
+
+def plot_interval_curves(
+    panels: Sequence[Mapping[str, Any]],
+    path: str | os.PathLike[str],
+    *,
+    title: str | None = None,
+    xlabel: str = "",
+    logx: bool = False,
+) -> Path:
+    """Side-by-side panels of curves with interval bands, sharing the x axis.
+
+    Each panel is a mapping with ``ylabel``, ``curves`` (label -> :data:`Curve`) and optional
+    ``lines`` (label -> ``(value, lo, hi)``: a horizontal line with a band, e.g. the expert) and
+    ``percent`` (y as a percentage). Bounds that are ``None`` draw no band.
+    """
+    if not panels or not any(p.get("curves") for p in panels):
+        raise ReportError("plot_interval_curves needs at least one curve")
+    fig = _new_figure(5.2 * len(panels), 4.4)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, panel in zip(axes, panels, strict=True):
+        scale = 100.0 if panel.get("percent") else 1.0
+        for k, (label, (x, mean, lo, hi)) in enumerate(panel.get("curves", {}).items()):
+            color = _color(label, k)
+            xs = np.asarray(x, float)
+            ax.plot(xs, np.asarray(mean, float) * scale, "o-", color=color, label=label, lw=1.6,
+                    ms=4)
+            if lo is not None and hi is not None and all(v is not None for v in (*lo, *hi)):
+                ax.fill_between(xs, np.asarray(lo, float) * scale, np.asarray(hi, float) * scale,
+                                color=color, alpha=0.15, lw=0)
+        for label, (value, lo, hi) in panel.get("lines", {}).items():
+            color = _color(label, 0)
+            ax.axhline(float(value) * scale, color=color, ls="--", lw=1.2, label=label)
+            if lo is not None and hi is not None:
+                ax.axhspan(float(lo) * scale, float(hi) * scale, color=color, alpha=0.08, lw=0)
+        if logx:
+            ax.set_xscale("log", base=2)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(panel.get("ylabel", ""))
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def tree_top_layout(tree: Any, max_depth: int = 3) -> list[dict[str, Any]]:
+    """The nodes of ``tree`` down to depth ``max_depth``, placed for drawing: one dict per node
+    with ``node`` (id), ``depth``, ``x`` (leaf slots in order, parents centred over their
+    children), ``parent``, ``side`` (``"yes"``: the ``<=`` branch, ``"no"``, ``None`` for the
+    root), ``text`` (``feature <= threshold`` for a split, the action for a leaf) and ``cut``
+    (the number of nodes below it that are not drawn, 0 for a real leaf)."""
+    if not isinstance(max_depth, int) or isinstance(max_depth, bool) or max_depth < 0:
+        raise ReportError(f"max_depth must be an integer >= 0, got {max_depth!r}")
+    left, right = tree.left, tree.right
+    feature, threshold, action = tree.feature, tree.threshold, tree.action
+    names, actions = tree.feature_names, tree.action_names
+
+    def subtree_size(i: int) -> int:
+        size, stack = 0, [i]
+        while stack:
+            j = stack.pop()
+            size += 1
+            if left[j] >= 0:
+                stack += [int(left[j]), int(right[j])]
+        return size
+
+    out: list[dict[str, Any]] = []
+    slot = [0.0]
+
+    def place(i: int, depth: int, parent: int | None, side: str | None) -> float:
+        entry: dict[str, Any] = {"node": i, "depth": depth, "parent": parent, "side": side}
+        out.append(entry)
+        is_leaf = left[i] < 0
+        act = actions[int(action[i])] if 0 <= int(action[i]) < len(actions) else str(action[i])
+        if is_leaf or depth == max_depth:
+            entry["text"] = act if is_leaf else f"… → {act}"
+            entry["cut"] = 0 if is_leaf else subtree_size(i) - 1
+            entry["x"] = slot[0]
+            slot[0] += 1.0
+            return entry["x"]
+        entry["text"] = f"{names[int(feature[i])]}\n<= {float(threshold[i]):.3g}"
+        entry["cut"] = 0
+        xl = place(int(left[i]), depth + 1, i, "yes")
+        xr = place(int(right[i]), depth + 1, i, "no")
+        entry["x"] = (xl + xr) / 2
+        return entry["x"]
+
+    place(0, 0, None, None)
+    return out
+
+
+def plot_tree_top(
+    tree: Any,
+    path: str | os.PathLike[str],
+    *,
+    max_depth: int = 3,
+    title: str | None = None,
+) -> Path:
+    """Draw the top ``max_depth`` levels of a :class:`~msviper_gym.tree.DecisionTree` (in the
+    manner of ``sklearn.tree.plot_tree``, with matplotlib only): splits as ``feature <=
+    threshold`` boxes, the ``yes`` branch on the left, leaves with their action, and nodes at
+    the depth limit with their stored majority action and how many nodes hang below them."""
+    nodes = tree_top_layout(tree, max_depth)
+    width = max(nodes, key=lambda n: n["x"])["x"] + 1
+    depth = max(n["depth"] for n in nodes) + 1
+    fig = _new_figure(max(6.0, 1.55 * width), max(2.5, 1.35 * depth + 0.6))
+    ax = fig.add_subplot()
+    ax.set_axis_off()
+    ax.set_xlim(-0.6, width - 0.4)
+    ax.set_ylim(-depth + 0.4, 0.6)
+    by_id = {n["node"]: n for n in nodes}
+    for n in nodes:
+        if n["parent"] is None:
+            continue
+        p = by_id[n["parent"]]
+        ax.plot([p["x"], n["x"]], [-p["depth"], -n["depth"]], color="#888888", lw=1, zorder=1)
+        ax.text((p["x"] + n["x"]) / 2, -(p["depth"] + n["depth"]) / 2, n["side"], fontsize=7,
+                color="#555555", ha="center", va="center",
+                bbox={"boxstyle": "round,pad=0.1", "fc": "white", "ec": "none"}, zorder=2)
+    for n in nodes:
+        is_split = "\n<=" in n["text"]
+        text = n["text"] + (f"\n({n['cut']} nodes below)" if n["cut"] else "")
+        face = "#e8eef8" if is_split else ("#f3f3f3" if n["cut"] else "#e6f4e6")
+        ax.text(n["x"], -n["depth"], text, fontsize=7, ha="center", va="center", zorder=3,
+                bbox={"boxstyle": "round,pad=0.3", "fc": face, "ec": "#666666", "lw": 0.8})
+    ax.set_title(title or f"top {max_depth} levels of a tree with {tree.n_nodes} nodes "
+                 f"(depth {tree.depth})", fontsize=9)
     return _save(fig, path)
 
 

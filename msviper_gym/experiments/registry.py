@@ -70,19 +70,22 @@ EXPERIMENTS: dict[str, Experiment] = {
             "DemoConfig",
             "run_demo",
             "distil the shipped expert with SSVIPER and MSVIPER, test, write a report",
-            "The whole pipeline on one expert: SSVIPER and MSVIPER distillation at a modest "
-            "budget (about five minutes on two cores), tests on held-out seeds, the freezing "
-            "fix, and a report directory with tables, plots, trajectory images and the trees.",
+            "The whole pipeline on one expert: SSVIPER and MSVIPER distillation at the presets' "
+            "defaults (400 expert-labelled trajectories each, 128 leaves; within five minutes on "
+            "two cores), tests on held-out seeds, the freezing fix, and a report directory with "
+            "tables, plots, a picture of the tree's top levels, trajectory images and the trees.",
         ),
         Experiment(
             "table1",
             "msviper_gym.experiments.table1",
             "Table1Config",
             "run_table1",
-            "Table I: expert vs SSVIPER vs MSVIPER vs BC over several seeds",
-            "Table I over several seeds: reward/ts (test), nodes, depth and episode time as "
-            "mean ± std beside the paper's numbers, and tree size against total samples. "
-            "The defaults are the paper's settings (N=10, M=10, n_s=30,000, n_cv=20).",
+            "Table I: expert vs MSVIPER vs SSVIPER vs VIPER vs BC over several seeds",
+            "Table I over several seeds: every method at one capacity and one budget of "
+            "expert-labelled trajectories (our defaults: 128 leaves, 400 trajectories; the "
+            "paper gives neither), reward/ts, success, nodes and depth with 95% intervals beside "
+            "the paper's numbers, a capacity sweep (refit on each method's data) and tree size "
+            "against samples of the final stage.",
         ),
         Experiment(
             "table2",

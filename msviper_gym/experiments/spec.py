@@ -17,10 +17,10 @@ From those declarations come
   command line that reproduces a config (written into every report).
 
 >>> from msviper_gym.experiments.table1 import Table1Config
->>> Table1Config(n_iter=0).validate()
+>>> Table1Config(n_test_episodes=0).validate()
 Traceback (most recent call last):
 ...
-msviper_gym.experiments.table1.Table1Error: n_iter must be a positive integer, got 0
+msviper_gym.experiments.table1.config.Table1Error: n_test_episodes must be a positive integer, got 0
 """
 
 from __future__ import annotations
@@ -206,7 +206,9 @@ class RunSpec:
     seeds:
         The distillation seeds; each gets its own held-out seeds (:mod:`msviper_gym.seeds`).
     n_iter, n_trajectories, sample_size, n_eval_episodes:
-        N, M, n_s and n_cv of Algorithm 1 (the paper: 10, 10, 30,000, 20).
+        N, M, n_s and n_cv of Algorithm 1 (our defaults 10, 10, 30,000, 20: the paper gives
+        none of them for Table I; 30,000 samples appear only in its Table II). Table I and the
+        demo leave them to the distillation presets, which share a budget instead.
     n_test_episodes:
         Held-out test episodes per policy (and stage, seed: see the experiment).
     out:

@@ -18,8 +18,12 @@ TINY_TABLE1 = [
     "0,1",
     "--scenarios",
     "empty,crowd",
-    "--n-iter",
-    "1",
+    "--budget",
+    "4",
+    "--methods",
+    "msviper,ssviper",
+    "--capacities",
+    "8,128",
     "--trajectories",
     "2",
     "--sample-size",
@@ -149,8 +153,8 @@ def test_option_errors(capsys) -> None:
         main(["demo", "--seed", "-1"])
     assert info.value.code == 2
     capsys.readouterr()
-    assert main(["experiment", "table1", "--viper-iter", "3"]) == 1
-    assert "--viper-iter needs --with-viper" in one_line_error(capsys)
+    assert main(["experiment", "table1", "--n-iter", "3"]) == 1
+    assert "give n_iter or budget, not both" in one_line_error(capsys)
     with pytest.raises(SystemExit) as info:
         main(["experiment"])
     assert info.value.code == 2
@@ -159,18 +163,19 @@ def test_option_errors(capsys) -> None:
 def test_both_commands_are_registered_once() -> None:
     parser = build_parser()
     table1 = EXPERIMENTS["table1"].config_from(parser.parse_args(["experiment", "table1"]))
+    # N, M, n_s, n_cv are the presets' (our defaults), so the shared budget holds
     assert (table1.n_iter, table1.n_trajectories, table1.sample_size, table1.n_eval_episodes) == (
-        10,
-        10,
-        30_000,
-        20,
-    )  # the paper's settings by default
-    assert table1.seeds == (0, 1, 2) and not table1.with_viper
+        None,
+        None,
+        None,
+        None,
+    )
+    assert table1.seeds == (0, 1, 2) and (table1.budget, table1.max_leaf_nodes) == (400, 128)
     demo = EXPERIMENTS["demo"]
     assert demo.config_from(parser.parse_args(["demo"])) == DemoConfig()
     assert demo.config_from(parser.parse_args(["experiment", "demo", "--seed", "4"])).seed == 4
-    quick = demo.config_from(parser.parse_args(["demo", "--quick", "--n-iter", "2"]))
-    assert quick == replace(DemoConfig.quick_budget(), n_iter=2)
+    quick = demo.config_from(parser.parse_args(["demo", "--quick", "--trajectories", "4"]))
+    assert quick == replace(DemoConfig.quick_budget(), n_trajectories=4)
 
 
 def test_old_option_spellings_still_parse() -> None:
@@ -202,3 +207,4 @@ def test_table1_from_the_command_line(expert_zip, tmp_path, capsys) -> None:
     assert "--seeds 0,1" in readme and "--curriculum empty,crowd" in readme
     assert "## What the numbers show" in readme
     assert (out / "size_vs_samples.png").is_file() and (out / "results.json").is_file()
+    assert (out / "capacity_sweep.png").is_file()

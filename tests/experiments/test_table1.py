@@ -1,4 +1,5 @@
-"""Table I: the computed statements, the equal-samples comparison, and a tiny two-seed run."""
+"""Table I: settings, intervals, the sweep's refit protocol, the size curve, the statements and
+the report, and a tiny run end to end."""
 
 from __future__ import annotations
 
@@ -8,14 +9,21 @@ import json
 import numpy as np
 import pytest
 
-from msviper_gym.experiments.table1 import (
-    PAPER_TABLE1,
-    Table1Config,
-    Table1Error,
+from msviper_gym.experiments.table1 import METHODS, Table1Config, Table1Error, run_table1
+from msviper_gym.experiments.table1.curves import size_against_samples
+from msviper_gym.experiments.table1.findings import (
+    aggregate,
+    capacity_to_reach,
     findings,
-    run_table1,
-    size_at_equal_samples,
+    paired_difference,
+    size_curve_summary,
+    sweep_summary,
+    target_check,
 )
+from msviper_gym.experiments.table1.intervals import bootstrap_interval, t_interval
+from msviper_gym.experiments.table1.run import expert_env_kwargs
+from msviper_gym.experiments.table1.sweep import RefitMismatchError, refit_trees
+from msviper_gym.experiments.table1.write import sweep_panels, write_report
 from msviper_gym.experts import as_expert
 
 GOAL_ANGLE = 211  # feature index of the goal angle in the 213-feature observation
@@ -29,157 +37,268 @@ def steer(obs: np.ndarray) -> np.ndarray:
 
 
 def steer_logits(obs: np.ndarray) -> np.ndarray:
-    """Logits that make ``steer``'s action the likely one (for VIPER's weighting)."""
+    """Logits that make ``steer``'s action the likely one (for the Q-DAgger weights)."""
     logits = np.zeros((obs.shape[0], N_ACTIONS))
     logits[np.arange(obs.shape[0]), steer(obs)] = 3.0 + np.abs(obs[:, GOAL_ANGLE])
     return logits
 
 
-def measures(reward: float, nodes: int | None, depth: int | None, time: float) -> dict:
-    return {"reward_per_timestep": reward, "nodes": nodes, "depth": depth, "episode_time": time}
-
-
-# ---------------------------------------------------------------------------- findings
-def test_findings_state_what_the_numbers_show_either_way() -> None:
-    like_paper = {
-        "expert": measures(0.29, None, None, 7.8),
-        "ssviper": measures(0.23, 2651, 25, 8.8),
-        "msviper": measures(0.30, 411, 16, 7.6),
-    }
-    text = " ".join(findings(like_paper))
-    assert "MSVIPER's tree has 6.5× fewer nodes than SSVIPER's (411 vs 2651)" in text
-    assert "MSVIPER's tree is shallower than SSVIPER's: depth 16 vs 25" in text
-    assert "MSVIPER's reward/ts (test) is higher than SSVIPER's by 0.070" in text
-    assert "MSVIPER's reward/ts is 103% of the expert's" in text
-
-    unlike_paper = {
-        "expert": measures(0.15, None, None, 13.9),
-        "ssviper": measures(0.095, 6649, 25, 12.9),
-        "msviper": measures(0.064, 13907, 30.5, 12.8),
-        "bc": measures(0.02, 900, 12, 20.0),
-    }
-    lines = findings(unlike_paper)
-    text = " ".join(lines)
-    assert "MSVIPER's tree has 2.1× more nodes than SSVIPER's (13907 vs 6649)" in text
-    assert "fewer nodes than SSVIPER's" not in text
-    assert "MSVIPER's tree is deeper than SSVIPER's: depth 30.5 vs 25" in text
-    assert "MSVIPER's reward/ts (test) is lower than SSVIPER's by 0.031" in text
-    assert "BC's reward/ts is 0.020, 900 nodes: lower than MSVIPER's (0.064)" in text
-    assert "MSVIPER's reward/ts is 43% of the expert's" in text
-
-    negative = {"expert": measures(-0.1, None, None, 3.0), "msviper": measures(0.05, 10, 2, 3.0)}
-    assert "no ratio" in " ".join(findings(negative))
-
-
-def test_findings_count_seeds() -> None:
-    ours = {"ssviper": measures(0.2, 100, 10, 5.0), "msviper": measures(0.2, 90, 9, 5.0)}
-    per_seed = {
-        "ssviper": [measures(0.2, 100, 10, 5), measures(0.1, 80, 9, 5), measures(0.3, 120, 11, 5)],
-        "msviper": [measures(0.3, 90, 9, 5), measures(0.1, 85, 9, 5), measures(0.2, 95, 9, 5)],
-    }
-    text = " ".join(findings(ours, per_seed=per_seed))
-    assert "smaller than SSVIPER's in 2 of 3 seeds" in text
-    assert "reward/ts is higher in 1 of 3" in text
-    assert "equal to three decimals" in text
-
-
-def test_size_at_equal_samples_interpolates_over_the_common_range() -> None:
-    ss = [[{"samples": s, "nodes": 2 * s} for s in (100, 200, 300)]]
-    ms = [
-        [{"samples": s, "nodes": s} for s in (50, 150, 250, 350)],
-        [{"samples": s + 10, "nodes": s + 10} for s in (50, 150, 250, 350)],
-    ]
-    out = size_at_equal_samples(ss, ms)
-    assert out["points"] == 3 and out["msviper_smaller"] == 3
-    assert out["median_ratio"] == pytest.approx(2.0, rel=0.05)
-    assert "smaller than SSVIPER's at 3 of 3 points" in out["text"]
-    reverse = size_at_equal_samples(ms, ss)
-    assert reverse["msviper_smaller"] == 0 and "(MSVIPER larger)" in reverse["text"]
-    apart = size_at_equal_samples(ss, [[{"samples": 1000, "nodes": 5}]])
-    assert apart["points"] == 0 and "do not overlap" in apart["text"]
-
-
+# ---------------------------------------------------------------------------- settings
 def test_bad_settings_are_refused() -> None:
-    with pytest.raises(Table1Error, match="seeds must be a non-empty list"):
-        Table1Config(seeds=()).validate()
-    with pytest.raises(Table1Error, match="repeat"):
-        Table1Config(seeds=(1, 1)).validate()
-    with pytest.raises(Table1Error, match="sample_size must be a positive integer"):
-        Table1Config(sample_size=0).validate()
-    with pytest.raises(Table1Error, match="--viper-iter needs --with-viper"):
-        Table1Config(viper_iter=3).validate()
-    with pytest.raises(Table1Error, match="too large"):
-        Table1Config(seeds=(10**6,)).validate()
-    assert Table1Config().methods == ("ssviper", "msviper", "bc")
-    assert Table1Config(with_viper=True).methods[-1] == "viper"
-    paper = (
-        Table1Config().n_iter,
-        Table1Config().n_trajectories,
-        Table1Config().sample_size,
-        Table1Config().n_eval_episodes,
+    with pytest.raises(Table1Error, match="give n_iter or budget, not both"):
+        Table1Config(n_iter=2).validate()
+    Table1Config(n_iter=2, budget=None).validate()
+    with pytest.raises(Table1Error, match=r"unknown method 'msvipr'.*Did you mean 'msviper'"):
+        Table1Config(methods=("msvipr",)).validate()
+    with pytest.raises(Table1Error, match="capacities must be a non-empty list of positive"):
+        Table1Config(capacities=(0, 16)).validate()
+    with pytest.raises(Table1Error, match="max_leaf_nodes must be a positive integer"):
+        Table1Config(max_leaf_nodes=0).validate()
+    with pytest.raises(Table1Error, match="methods must be distinct"):
+        Table1Config(methods=("bc", "bc")).validate()
+
+
+def test_defaults_are_ours_and_every_method_shares_budget_and_capacity() -> None:
+    c = Table1Config()
+    assert c.methods == METHODS and "bc-aggregated" in c.methods
+    assert (c.budget, c.max_leaf_nodes) == (400, 128)
+    # N, M, n_s, n_cv are left to the presets, so their budgets hold
+    assert (c.n_iter, c.n_trajectories, c.sample_size, c.n_eval_episodes) == (None,) * 4
+    assert c.capacities == (16, 32, 64, 128, 256, 512)
+
+
+def test_the_expert_manifest_gives_the_env_kwargs(tmp_path) -> None:
+    (tmp_path / "expert.zip").write_bytes(b"")
+    assert expert_env_kwargs(tmp_path / "expert.zip") == {}
+    (tmp_path / "manifest.json").write_text(json.dumps({"env_kwargs": {"action_set": "standard"}}))
+    assert expert_env_kwargs(tmp_path / "expert.zip") == {"action_set": "standard"}
+    (tmp_path / "manifest.json").write_text(json.dumps({"env_kwargs": [1]}))
+    with pytest.raises(Table1Error, match="env_kwargs must be a mapping"):
+        expert_env_kwargs(tmp_path / "expert.zip")
+
+
+# ---------------------------------------------------------------------------- intervals
+def test_t_interval_is_the_students_t_interval_over_values() -> None:
+    iv = t_interval([1.0, 2.0, 3.0])
+    half = 4.302652729911275 / np.sqrt(3)  # t(0.975, 2) x std 1 / sqrt(3)
+    assert iv["mean"] == 2.0 and iv["std"] == pytest.approx(1.0)
+    assert (iv["lo"], iv["hi"]) == pytest.approx((2 - half, 2 + half))
+    one = t_interval([0.5])
+    assert one["mean"] == 0.5 and one["lo"] is None and one["hi"] is None
+    assert t_interval([])["mean"] is None
+
+
+def test_bootstrap_over_episodes_keeps_seeds_as_strata_and_is_seeded() -> None:
+    rng = np.random.default_rng(0)
+    seeds = [
+        [{"reward": float(r), "length": int(n), "success": bool(r > 0)}
+         for r, n in zip(rng.normal(m, 1, 40), rng.integers(50, 150, 40), strict=True)]
+        for m in (1.0, 3.0)
+    ]
+    iv = bootstrap_interval(seeds, "reward_per_timestep")
+    per_seed = [sum(r["reward"] for r in g) / sum(r["length"] for r in g) for g in seeds]
+    assert iv["mean"] == pytest.approx(np.mean(per_seed))  # ratio per seed, then the mean
+    assert iv["lo"] < iv["mean"] < iv["hi"]
+    assert bootstrap_interval(seeds, "reward_per_timestep") == iv  # fixed seed: same interval
+    s = bootstrap_interval(seeds, "success")
+    assert 0 <= s["lo"] <= s["mean"] <= s["hi"] <= 1
+    # constant episodes give a zero-width interval
+    flat = [[{"reward": 1.0, "length": 10}] * 5]
+    assert bootstrap_interval(flat, "reward_per_timestep")["lo"] == pytest.approx(0.1)
+
+
+# ---------------------------------------------------------------------------- synthetic run data
+def _episodes(rpt: float, success: float, n: int = 20) -> list[dict]:
+    k = round(success * n)
+    return [{"reward": rpt * 100 + (0.5 if i % 2 else -0.5), "length": 100,
+             "success": i < k, "collision": i >= k, "episode_time": 10.0} for i in range(n)]
+
+
+def _entry(rpt: float, success: float, nodes: int | None) -> dict:
+    return {"reward_per_timestep": rpt, "success_rate": success, "collision_rate": 1 - success,
+            "episode_time": 10.0, "nodes": nodes, "depth": 5 if nodes else None,
+            "episodes": _episodes(rpt, success)}
+
+
+def synthetic_data(methods=("msviper", "ssviper")) -> dict:
+    """Three seeds; MSVIPER above SSVIPER by 0.01 at every capacity in every seed."""
+    per_seed = {}
+    for s in range(3):
+        row = {"expert": _entry(0.15 + 0.002 * s, 0.95, None)}
+        for m in methods:
+            base = 0.13 if m == "msviper" else 0.12
+            e = _entry(base + 0.002 * s, 0.9, 255)
+            e["sweep"] = {
+                str(c): {**_entry(base + 0.002 * s - 0.01 * (3 - k), 0.8 + 0.03 * k,
+                                  2 * c - 1), "depth": k + 3}
+                for k, c in enumerate((16, 64, 128, 256))
+            }
+            e["size_curve"] = [{"samples": n, "nodes": n // (4 if m == "msviper" else 3),
+                                "depth": 9} for n in (100, 200)]
+            e.update(best_index=3, total_samples=5000, fit_time=1.0, final_stage_rows=900)
+            row[m] = e
+        row["_seeds"] = {"test_seeds": [10 * s, 10 * s + 19]}
+        per_seed[str(s)] = row
+    return {
+        "command": "msviper experiment table1 (synthetic)",
+        "config": {**Table1Config(methods=tuple(methods)).__dict__, "methods": list(methods)},
+        "scenarios": ["empty", "crowd"],
+        "final_stage": "crowd",
+        "expert": {"path": "expert.zip", "fingerprint": "f", "env_kwargs": {}, "n_actions": 15},
+        "per_seed": per_seed,
+        "wall_time": 1.0,
+        "machine": "test",
+    }
+
+
+def test_aggregates_pair_differences_and_capacities_from_the_data() -> None:
+    data = synthetic_data()
+    agg = aggregate(data)
+    assert agg["msviper"]["reward_per_timestep"]["mean"] == pytest.approx(0.132)
+    assert agg["msviper"]["reward_per_timestep"]["boot"]["lo"] < 0.132
+    assert agg["expert"]["nodes"]["mean"] is None
+    d = paired_difference(data, "msviper", "ssviper")
+    assert d["mean"] == pytest.approx(0.01) and d["wins"] == 3
+    assert d["std"] == pytest.approx(0.0, abs=1e-12)  # the same gap in every seed
+    assert d["boot"]["lo"] <= 0.01 <= d["boot"]["hi"]
+    sweep = sweep_summary(data)
+    assert list(sweep["msviper"]) == ["16", "64", "128", "256"]
+    assert sweep["msviper"]["64"]["nodes"]["mean"] == 127
+    at = paired_difference(data, "msviper", "ssviper", capacity="16")
+    assert at["mean"] == pytest.approx(0.01)
+    # 90% of the expert's 0.152 is 0.1368: MSVIPER's means are 0.102, 0.112, 0.122, 0.132
+    reach = capacity_to_reach(sweep, "msviper", 0.9 * 0.152)
+    assert reach == {"target": pytest.approx(0.1368), "mean_reaches": None,
+                     "lower_bound_reaches": None}
+    reach = capacity_to_reach(sweep, "msviper", 0.12)
+    assert reach["mean_reaches"] == 128 and reach["lower_bound_reaches"] == 256
+    curves = size_curve_summary(data)
+    assert curves["msviper"][200]["mean"] == 50 and curves["ssviper"][200]["mean"] == 66
+    t = target_check(agg)
+    assert t["reward_share"] == pytest.approx(0.132 / 0.152)
+    assert not t["reward_met"] and t["success_met"] and t["nodes_met"]  # 5 points: within
+
+
+def test_findings_say_what_the_numbers_show_either_way() -> None:
+    data = synthetic_data()
+    text = " ".join(findings(data, aggregate(data)))
+    assert "MSVIPER is higher (the t interval excludes 0)" in text
+    assert "87% of the expert's" in text and "(not met: ≥ 95%)" in text
+    # swap the methods: the statement turns around
+    for row in data["per_seed"].values():
+        row["msviper"], row["ssviper"] = row["ssviper"], row["msviper"]
+    text = " ".join(findings(data, aggregate(data)))
+    assert "MSVIPER is lower (the t interval excludes 0)" in text
+
+
+def test_the_sweep_figure_data_are_the_sweep_means_and_bands() -> None:
+    data = synthetic_data()
+    agg, sweep = aggregate(data), sweep_summary(data)
+    reward, success = sweep_panels(data, sweep, agg)
+    x, mean, lo, hi = reward["curves"]["MSVIPER"]
+    assert x == [31, 127, 255, 511]  # mean nodes, not leaves
+    assert mean == pytest.approx([0.102, 0.112, 0.122, 0.132])
+    assert all(a <= m <= b for a, m, b in zip(lo, mean, hi, strict=True))
+    assert reward["lines"]["Expert NN"][0] == pytest.approx(0.152)
+    assert success["percent"] and success["curves"]["SSVIPER"][1][0] == pytest.approx(0.8)
+
+
+def test_the_report_is_drawn_from_the_data_alone(tmp_path) -> None:
+    data = synthetic_data()
+    write_report(data, tmp_path)
+    readme = (tmp_path / "README.md").read_text()
+    for part in ("## Results at the default capacity", "## Capacity sweep",
+                 "a refit, not a re-run", "At equal capacity, is MSVIPER ≥ SSVIPER?",
+                 "Capacity needed to reach 90% of the expert's reward/ts",
+                 "the same final-stage states", "**our defaults**", "[t]", "[boot]"):
+        assert part in readme, part
+    assert "the paper's settings" not in readme
+    for name in ("capacity_sweep.png", "size_vs_samples.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+    with (tmp_path / "capacity_sweep.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 2 * 3 * 4  # methods x seeds x capacities
+
+
+# ---------------------------------------------------------------------------- protocols on D
+def _fitted(tmp_path, preset: str = "msviper", **overrides):
+    from msviper_gym.distill import make_distiller
+
+    d = make_distiller(
+        preset, scenarios=["empty", "crowd"], budget=8, n_trajectories=2, sample_size=300,
+        n_eval_episodes=2, trajectory_length=40, eval_max_steps=40, max_leaf_nodes=16,
+        run_dir=str(tmp_path / preset), seed=3, **overrides,
     )
-    assert paper == (10, 10, 30_000, 20)  # the defaults are the paper's settings
+    return d.fit(as_expert(steer, log_probs=steer_logits), env_id="MSViper/Indoor-v0")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["msviper", "viper"])
+def test_the_refit_at_the_run_capacity_is_the_selected_tree(tmp_path, preset) -> None:
+    d = _fitted(tmp_path, preset)
+    trees = refit_trees(d, tmp_path / preset, [2, 4, 16, 64])
+    assert trees[16].node_count == d.tree_.node_count
+    assert np.array_equal(trees[16].feature, d.tree_.feature)
+    leaves = [trees[c].n_leaves for c in (2, 4, 16, 64)]
+    assert all(n <= c for n, c in zip(leaves, (2, 4, 16, 64), strict=True))
+    assert leaves == sorted(leaves)  # more capacity, never fewer leaves on the same D'
+    # a different draw is caught: the protocol checks itself
+    d.seed = 4
+    with pytest.raises(RefitMismatchError, match="is not the selected tree"):
+        refit_trees(d, tmp_path / preset, [16])
+
+
+def test_the_size_curve_uses_equal_samples_and_skips_counts_it_lacks() -> None:
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(500, 4)).astype(np.float32)
+    y = (X[:, 0] > 0).astype(int) + (X[:, 1] > 1).astype(int)
+    pts = size_against_samples(X, y, [50, 200, 1000], seed=0)
+    assert [p["samples"] for p in pts] == [50, 200]
+    assert pts == size_against_samples(X, y, [50, 200, 1000], seed=0)
+    noisy = rng.integers(0, 3, 500)
+    assert size_against_samples(X, noisy, [200], seed=0)[0]["nodes"] > pts[1]["nodes"]
 
 
 # ---------------------------------------------------------------------------- a tiny run
 @pytest.mark.slow
 def test_a_tiny_two_seed_run_writes_the_report(tmp_path) -> None:
     config = Table1Config(
-        out=str(tmp_path / "t1"),
-        seeds=(0, 1),
-        curriculum=("empty", "crowd"),
-        n_iter=2,
-        n_trajectories=2,
-        sample_size=300,
-        n_eval_episodes=2,
-        n_test_episodes=3,
-        with_viper=True,
-        viper_iter=2,
-        trajectory_length=40,
-        max_steps=40,
+        out=str(tmp_path / "t1"), seeds=(0, 1), curriculum=("empty", "crowd"), budget=8,
+        n_trajectories=2, sample_size=300, n_eval_episodes=2, n_test_episodes=3,
+        trajectory_length=40, max_steps=40, max_leaf_nodes=16, capacities=(4, 16),
+        curve_samples=(20, 40), methods=("msviper", "ssviper", "bc"),
     )
     expert = as_expert(steer, log_probs=steer_logits)
-    result = run_table1(
-        config, expert=expert, command="msviper experiment table1 ...", verbose=False
-    )
+    result = run_table1(config, expert=expert, command="msviper experiment table1 ...",
+                        verbose=False)
     out = result.out
-    for rel in ("README.md", "results.json", "size_vs_samples.png", "size_vs_samples.csv"):
+    for rel in ("README.md", "results.json", "capacity_sweep.png", "size_vs_samples.png",
+                "capacity_sweep.csv", "size_vs_samples.csv", ".gitignore"):
         assert (out / rel).is_file(), rel
-    for seed in (0, 1):
-        for method in ("ssviper", "msviper", "bc", "viper"):
-            assert (out / "trees" / f"seed{seed}-{method}.json").is_file()
-    # aggregates are the mean and sample std of the per-seed values
-    for name in ("expert", "ssviper", "msviper", "bc", "viper"):
-        values = result.values(name, "reward_per_timestep")
-        agg = result.aggregate[name]["reward_per_timestep"]
-        assert agg["mean"] == pytest.approx(np.mean(values))
-        assert agg["std"] == pytest.approx(np.std(values, ddof=1))
-    assert result.aggregate["expert"]["nodes"]["mean"] is None
-    ms = result.per_seed[0]["msviper"]
-    assert len(ms["history"]) == 4 and ms["iterations"] == 4  # N x |E|
-    assert len(result.per_seed[0]["ssviper"]["history"]) == 2
-    assert len(result.per_seed[0]["bc"]["history"]) == 1
-    assert len(result.per_seed[0]["viper"]["history"]) == 2
-    # different seeds meet different test episodes
-    assert result.per_seed[0]["_seeds"]["test_seeds"] != result.per_seed[1]["_seeds"]["test_seeds"]
-
+    data = json.loads((out / "results.json").read_text())
+    for seed in ("0", "1"):
+        for m in ("msviper", "ssviper", "bc"):
+            assert (out / "trees" / f"seed{seed}-{m}.json").is_file()
+            e = data["per_seed"][seed][m]
+            assert e["nodes"] <= 31 and len(e["episodes"]) == 3
+            # the sweep's default-capacity point is the selected tree and its test
+            assert e["sweep"]["16"]["nodes"] == e["nodes"]
+            assert e["sweep"]["16"]["reward_per_timestep"] == e["reward_per_timestep"]
+            assert e["sweep"]["4"]["nodes"] <= 7
+    ms = data["per_seed"]["0"]["msviper"]
+    assert ms["iterations"] == 4  # budget 8 / M 2, over two stages
+    assert data["per_seed"]["0"]["bc"]["iterations"] == 1
+    assert data["presets"]["bc"]["budget"] == 8 and data["presets"]["msviper"]["budget"] == 8
+    assert data["per_seed"]["0"]["_seeds"]["test_seeds"] != data["per_seed"]["1"]["_seeds"][
+        "test_seeds"]
     readme = (out / "README.md").read_text()
     assert "msviper experiment table1 ..." in readme
-    assert "**not** the paper's" in readme and "VIPER ran 2 iterations, fewer than" in readme
-    rows = [line for line in readme.splitlines() if line.startswith("| Expert NN |")]
-    cells = [c.strip() for c in rows[0].strip("|").split("|")]
-    assert cells[2] == f"{PAPER_TABLE1['expert']['reward_per_timestep']:.2f}"  # paper beside
-    assert "±" in cells[1]
-    ss_nodes = result.aggregate["ssviper"]["nodes"]["mean"]
-    ms_nodes = result.aggregate["msviper"]["nodes"]["mean"]
-    word = "fewer" if ms_nodes < ss_nodes else "more" if ms_nodes > ss_nodes else "same size"
-    assert word in result.findings[0] and result.findings[0] in readme
-    assert "At equal total samples" in readme or "do not overlap" in readme
+    # a resumed run reads every distillation and test back: the same numbers
+    again = run_table1(Table1Config(**{**config.__dict__, "resume": True}), expert=expert,
+                       verbose=False)
+    def measured(per_seed: dict) -> dict:
+        return {s: {m: (e.get("reward_per_timestep"), e.get("nodes"), e.get("episodes"),
+                        e.get("sweep"), e.get("size_curve"))
+                    for m, e in row.items() if m != "_seeds"} for s, row in per_seed.items()}
 
-    data = json.loads((out / "results.json").read_text())
-    assert data["config"]["seeds"] == [0, 1] and data["viper_iterations"] == 2
-    assert data["findings"] == result.findings
-    with (out / "size_vs_samples.csv").open() as handle:
-        lines = list(csv.DictReader(handle))
-    assert len(lines) == 2 * (2 + 4)  # seeds x (SSVIPER + MSVIPER iterations)
-    assert {row["method"] for row in lines} == {"ssviper", "msviper"}
+    assert measured(again.data["per_seed"]) == measured(data["per_seed"])
