@@ -132,9 +132,12 @@ def _run(args: argparse.Namespace) -> int:
     )
     for stage in result.manifest["stages"]:
         summary = stage["evaluation"]
+        # an env without a collision flag (MSViper/Terrain-v0) has no collision rate
+        collision = summary.get("collision_rate")
+        collision_text = "n/a" if collision is None else f"{collision:.0%}"
         print(
             f"{stage['scenario']:>12}: {stage['timesteps']:>9} steps  "
-            f"success {summary['success_rate']:.0%}  collision {summary['collision_rate']:.0%}  "
+            f"success {summary['success_rate']:.0%}  collision {collision_text}  "
             f"reward/ts {summary['reward_per_timestep']:.3f}"
         )
     print(f"expert: {result.model_path}\nmanifest: {result.manifest_path}")
