@@ -101,6 +101,7 @@ def test_every_artefact_is_written(run: DemoRun) -> None:
         "episodes.json",
         "plots/learning_curves.png",
         "plots/learning_curves.csv",
+        "plots/msviper_tree_top.png",
         "trajectories/all.png",
         "trajectories/trajectories.json",
     ]
@@ -146,15 +147,17 @@ def test_the_results_table_parses_and_matches_the_run(run: DemoRun) -> None:
     assert len(stage_rows) == len(run.policies) and stage_header[0] == "policy"
     assert "paper's Table I" in readme and "2651" in readme
     # a computed comparison of the two trees, whichever way it goes
-    ss, ms = run.policies["ssviper"].tree.node_count, run.policies["msviper"].tree.node_count
+    ss = run.summary("ssviper")["reward_per_timestep"]
+    ms = run.summary("msviper")["reward_per_timestep"]
     expected = (
-        "fewer nodes than SSVIPER's"
-        if ms < ss
-        else "more nodes than SSVIPER's"
-        if ms > ss
-        else "trees have the same size"
+        "MSVIPER's reward/ts is higher than SSVIPER's"
+        if ms - ss > 5e-4
+        else "MSVIPER's reward/ts is lower than SSVIPER's"
+        if ms - ss < -5e-4
+        else "MSVIPER's reward/ts is equal to three decimals to SSVIPER's"
     )
     assert expected in readme
+    assert f"with {run.policies['msviper'].tree.node_count} nodes" in readme
     assert "msviper demo --quick" in readme and "**Quick budget**" in readme
 
 
@@ -164,12 +167,14 @@ def test_metrics_json_is_strict_and_complete(run: DemoRun) -> None:
 
     metrics = json.loads((run.out / "metrics.json").read_text(), parse_constant=no_constants)
     assert metrics["config"]["seeds"] == [3] and metrics["config"]["quick"] is True
-    assert metrics["config"]["n_iter"] == QUICK_BUDGET["n_iter"]
+    assert metrics["config"]["budget"] == QUICK_BUDGET["budget"]
+    assert metrics["config"]["max_leaf_nodes"] == 128
     assert metrics["scenarios"] == run.scenarios and metrics["final_stage"] == "crowd"
     assert set(metrics["policies"]) == {"expert", "ssviper", "msviper"}
     for name in ("ssviper", "msviper"):
         history = metrics["distillation"][name]["history"]
-        assert len(history) == (1 if name == "ssviper" else 4)
+        # the same budget for both: 8 trajectories of M = 2, on one stage or over four
+        assert len(history) == 4
         assert all("eval_trials" not in row for row in history)
         assert metrics["policies"][name]["nodes"] == run.policies[name].tree.node_count
         assert set(metrics["policies"][name]["test"]) == set(run.scenarios)
@@ -275,8 +280,12 @@ def test_bad_settings_fail_before_any_work(tmp_path: Path) -> None:
         )
     assert isinstance(info.value, MsviperError) and isinstance(info.value, ValueError)
     assert not (tmp_path / "a").exists()
-    with pytest.raises(DemoError, match="n_iter must be a positive integer"):
-        DemoConfig(n_iter=0).validate()
+    with pytest.raises(DemoError, match="n_iter must be a positive integer or None"):
+        DemoConfig(n_iter=0, budget=None).validate()
+    with pytest.raises(DemoError, match="give n_iter or budget, not both"):
+        DemoConfig(n_iter=2).validate()
+    with pytest.raises(DemoError, match="max_leaf_nodes must be a positive integer"):
+        DemoConfig(max_leaf_nodes=0).validate()
     with pytest.raises(DemoError, match="Did you mean 'final'"):
         DemoConfig(test_stages="finl").validate()
     with pytest.raises(DemoError, match="too large"):
@@ -330,3 +339,51 @@ def test_the_fix_step_edits_a_copy_and_reports_before_and_after(run: DemoRun) ->
     fix_seeds = set(range(fix.evaluation_seeds[0], fix.evaluation_seeds[-1] + 1))
     test_seeds = set(held_out_seeds(run.config.seed, run.config.n_test_episodes))
     assert not fix_seeds & test_seeds
+
+
+# ---------------------------------------------------------------------------- defaults, picture
+def test_the_demo_uses_the_presets_shared_defaults() -> None:
+    c = DemoConfig()
+    assert (c.budget, c.max_leaf_nodes) == (400, 128)
+    # N, M, n_s and n_cv are left to the presets, so the shared budget holds
+    assert (c.n_iter, c.n_trajectories, c.sample_size, c.n_eval_episodes) == (None,) * 4
+
+
+def test_the_trees_are_capped_and_their_size_is_reported(run: DemoRun) -> None:
+    readme = (run.out / "README.md").read_text()
+    ms = run.distillers["msviper"].tree_
+    assert ms.n_leaves <= run.config.max_leaf_nodes
+    assert f"The selected MSVIPER tree has **{ms.n_nodes} nodes** ({ms.n_leaves} leaves" in readme
+    assert "our defaults (the paper gives none of them for Table I)" in readme
+    assert "![the top of the MSVIPER tree](plots/msviper_tree_top.png)" in readme
+    assert_png(run.out / "plots" / "msviper_tree_top.png")
+
+
+def test_the_tree_picture_shows_the_top_levels_with_names_and_thresholds(tmp_path) -> None:
+    from msviper_gym.report import plot_tree_top, tree_top_layout
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(400, 3))
+    y = (X[:, 0] > 0).astype(int) * 2 + (X[:, 1] > 0.5).astype(int) + (X[:, 2] > 1).astype(int)
+    from sklearn.tree import DecisionTreeClassifier
+
+    clf = DecisionTreeClassifier(random_state=0).fit(X, y)
+    tree = DecisionTree.from_sklearn(clf, feature_names=["a", "b", "c"],
+                                     action_names=["v", "w", "x", "y", "z"])
+    nodes = tree_top_layout(tree, max_depth=2)
+    assert max(n["depth"] for n in nodes) == 2
+    root = nodes[0]
+    assert root["node"] == 0 and root["parent"] is None
+    assert root["text"] == f"{tree.feature_names[tree.feature[0]]}\n<= {tree.threshold[0]:.3g}"
+    cut = [n for n in nodes if n["cut"]]
+    # every node at the limit with a subtree below says how many nodes it stands for
+    assert cut and all(n["depth"] == 2 and n["text"].startswith("… → ") for n in cut)
+    assert 1 + sum(1 + n["cut"] for n in nodes if n["depth"] == 2) + sum(
+        1 for n in nodes if n["depth"] == 1) == tree.n_nodes
+    # the yes branch (<=) is left of its parent, the no branch right
+    by_id = {n["node"]: n for n in nodes}
+    for n in nodes[1:]:
+        assert (n["x"] < by_id[n["parent"]]["x"]) == (n["side"] == "yes")
+    assert_png(plot_tree_top(tree, tmp_path / "top.png", max_depth=3))
+    with pytest.raises(ReportError, match="max_depth must be an integer >= 0"):
+        tree_top_layout(tree, -1)

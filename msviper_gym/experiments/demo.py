@@ -16,8 +16,8 @@ The pipeline
 :class:`DemoRun` (every setting, in ``run.config``, plus everything the steps made so far)::
 
     load expert          the expert .zip (default: the shipped Indoor expert), its manifest
-    distil SSVIPER       N iterations on the final curriculum stage only
-    distil MSVIPER       N iterations on every curriculum stage in order (Algorithm 1)
+    distil SSVIPER       VIPER (DAgger) on the final curriculum stage only, the whole budget
+    distil MSVIPER       DAgger on every curriculum stage in order (Algorithm 1), linear w_e
     detect and fix       the freezing detector and modifier on the MSVIPER tree, measured
                          before/after in the ``blockade`` stage, drawn on the same seed
     evaluate             every policy in run.policies on held-out seeds, every test stage
@@ -79,23 +79,25 @@ __all__ = [
     "run_demo",
 ]
 
-#: Budget of ``msviper demo``: Algorithm 1 at the paper's settings (N = 10 iterations per stage,
-#: M = 10 trajectories per iteration, n_s = 30,000 samples per tree, n_cv = 20 selection trials
-#: per candidate) and 50 test episodes per stage and policy. Measured on the 2-core development
-#: machine with other jobs running beside it: ``msviper demo`` with no arguments (the shipped
-#: Indoor expert) took 80 s wall clock and 0.7 GB peak memory; a 3M-step checkpoint of the same
-#: training, 78-87 s. The report's "Run" section gives each step's time.
+#: Budget of ``msviper demo``: the presets' shared defaults (ours; the paper gives none of them
+#: for Table I): 400 expert-labelled trajectories per method (MSVIPER: 4 stages x N = 10
+#: iterations x M = 10 trajectories, with DAgger; SSVIPER: 40 iterations on the final stage),
+#: 128 leaves, n_s = 30,000 samples per tree, n_cv = 20 selection trials per candidate on the
+#: final stage; and 50 test episodes per stage and policy. ``None``: the preset's own value. The
+#: report's "Run" section gives each step's time (the README's demo paragraph, the measurement).
 DEFAULT_BUDGET: dict[str, Any] = {
-    "n_iter": 10,
-    "n_trajectories": 10,
-    "sample_size": 30_000,
-    "n_eval_episodes": 20,
+    "budget": 400,
+    "max_leaf_nodes": 128,
+    "n_iter": None,
+    "n_trajectories": None,
+    "sample_size": None,
+    "n_eval_episodes": None,
     "n_test_episodes": 50,
 }
 
-#: Budget of ``msviper demo --quick``: one iteration per stage, tiny episodes.
+#: Budget of ``msviper demo --quick``: one iteration of 2 trajectories per stage, tiny episodes.
 QUICK_BUDGET: dict[str, Any] = {
-    "n_iter": 1,
+    "budget": 8,
     "n_trajectories": 2,
     "sample_size": 400,
     "n_eval_episodes": 2,
@@ -125,6 +127,10 @@ FIX_OPTIONS: dict[str, Any] = {
 
 class DemoError(RunSpecError):
     """Settings the demo cannot run with (no expert file, an unusable output folder ...)."""
+
+
+def _int_or_none(text: str) -> int | None:
+    return None if text.strip().lower() == "none" else positive_int(text)
 
 
 def _one_seed(text: str) -> tuple[int, ...]:
@@ -160,6 +166,28 @@ class DemoConfig(EpisodeCaps):
 
     seeds: tuple[int, ...] = setting((0,), "the one seed of the run (default 0)",
                                      check="seeds", parse=_one_seed, flag="--seed", metavar="S")
+    n_iter: int | None = setting(
+        None, "iterations per stage N (default: from the budget); needs --budget none",
+        check="positive_int_or_none", parse=positive_int, metavar="N")
+    n_trajectories: int | None = setting(
+        None, "trajectories per iteration M (default: the presets', 10)",
+        check="positive_int_or_none", parse=positive_int, flag="--trajectories",
+        aliases=("--n-trajectories",), metavar="M")
+    sample_size: int | None = setting(
+        None, "samples per tree n_s (default: the presets', 30000)", check="positive_int_or_none",
+        parse=positive_int, metavar="NS")
+    n_eval_episodes: int | None = setting(
+        None, "selection trials per candidate on the final stage n_cv (default: the presets', 20)",
+        check="positive_int_or_none", parse=positive_int, flag="--eval-episodes",
+        aliases=("--n-eval-episodes",), metavar="K")
+    budget: int | None = setting(
+        DEFAULT_BUDGET["budget"],
+        "expert-labelled trajectories per distillation, the same for SSVIPER and MSVIPER "
+        "(default 400; none: N x M per stage)",
+        check="positive_int_or_none", parse=_int_or_none, metavar="B")
+    max_leaf_nodes: int = setting(
+        DEFAULT_BUDGET["max_leaf_nodes"], "capacity of both trees in leaves (default 128)",
+        check="positive_int", parse=positive_int, metavar="L")
     n_test_episodes: int = setting(
         DEFAULT_BUDGET["n_test_episodes"],
         "held-out test episodes per stage and policy (default 50)",
@@ -200,6 +228,11 @@ class DemoConfig(EpisodeCaps):
         """The demo runs one seed, and its test and fix episodes fit the seed's block."""
         if len(self.seeds) != 1:
             raise DemoError(f"the demo runs one seed (--seed S), got seeds={list(self.seeds)}")
+        if self.n_iter is not None and self.budget is not None:
+            raise DemoError(
+                f"give n_iter or budget, not both (n_iter={self.n_iter}, budget={self.budget}); "
+                "a budget sets the iterations as budget / M (--budget none to give N)"
+            )
         if self.n_test_episodes > FIX_OFFSET:
             raise DemoError(
                 f"n_test_episodes must be at most {FIX_OFFSET} (the fix episodes follow them in "
@@ -307,17 +340,21 @@ def _distil(run: DemoRun, preset: str) -> None:
     from msviper_gym.distill import make_distiller
 
     c = run.config
+    overrides: dict[str, Any] = {
+        k: getattr(c, k)
+        for k in ("n_iter", "n_trajectories", "sample_size", "n_eval_episodes")
+        if getattr(c, k) is not None
+    }
     distiller = make_distiller(
         preset,
         scenarios=list(run.scenarios),
-        n_iter=c.n_iter,
-        n_trajectories=c.n_trajectories,
-        sample_size=c.sample_size,
-        n_eval_episodes=c.n_eval_episodes,
+        budget=c.budget,
+        max_leaf_nodes=c.max_leaf_nodes,
         trajectory_length=c.trajectory_length,
         eval_max_steps=c.max_steps,
         seed=c.seed,
         verbose=1 if run.verbose else 0,
+        **overrides,
     )
     distiller.fit(run.expert, env_id=c.env_id)
     best = distiller.history_[distiller.best_index_]
@@ -330,22 +367,25 @@ def _distil(run: DemoRun, preset: str) -> None:
         source=(
             f"iteration {distiller.best_index_ + 1} of {len(distiller.history_)} "
             f"({best['scenario']}, {best['samples']} samples in D), best of "
-            f"{len(distiller.history_)} candidates by {c.n_eval_episodes} selection trials"
+            f"{len(distiller.history_)} candidates by {distiller.n_eval_episodes} selection "
+            f"trials on `{distiller.eval_scenarios_[-1]}`"
         ),
     )
     run.log(
-        f"{LABELS[preset]}: selected iteration {distiller.best_index_ + 1}: "
-        f"{best['nodes']} nodes, depth {best['depth']}"
+        f"{LABELS[preset]}: selected tree (iteration {distiller.best_index_ + 1} of "
+        f"{len(distiller.history_)}): {distiller.tree_.n_nodes} nodes, {distiller.tree_.n_leaves} "
+        f"leaves, depth {distiller.tree_.depth}"
     )
 
 
 def distil_ssviper(run: DemoRun) -> None:
-    """SSVIPER: Algorithm 1 on the final stage only (N iterations)."""
+    """SSVIPER: VIPER on the final stage only (the whole budget there)."""
     _distil(run, "ssviper")
 
 
 def distil_msviper(run: DemoRun) -> None:
-    """MSVIPER: Algorithm 1 on every stage in curriculum order (N iterations each)."""
+    """MSVIPER: Algorithm 1 with DAgger on every stage in curriculum order (the budget split
+    evenly over the stages, linear stage weights)."""
     _distil(run, "msviper")
 
 
@@ -503,8 +543,10 @@ class Step:
 # 0.05 s in the measurement of DEFAULT_BUDGET; a distillation iteration about 15 of them).
 def _distil_cost(final_only: bool) -> Callable[[DemoConfig, int], float]:
     def cost(c: DemoConfig, n_stages: int) -> float:
-        iterations = c.n_iter * (1 if final_only else n_stages)
-        return iterations * (0.4 * (c.n_trajectories + c.n_eval_episodes) + c.sample_size / 5000)
+        m = c.n_trajectories or 10
+        iterations = (c.budget // m) if c.budget else c.n_iter * (1 if final_only else n_stages)
+        return iterations * (0.4 * (m + (c.n_eval_episodes or 20))
+                             + (c.sample_size or 30_000) / 5000)
 
     return cost
 
@@ -585,8 +627,10 @@ def run_demo(
         TimeRemainingColumn(),
     )
     run.log(
-        f"demo of {c.env_id}: N={c.n_iter} M={c.n_trajectories} n_s={c.sample_size} "
-        f"n_cv={c.n_eval_episodes}, {c.n_test_episodes} test episodes per stage "
+        f"demo of {c.env_id}: budget {c.budget} trajectories per method, {c.max_leaf_nodes} "
+        f"leaves, N={c.n_iter or 'from the budget'} M={c.n_trajectories or 10} "
+        f"n_s={c.sample_size or 30_000} n_cv={c.n_eval_episodes or 20} (our defaults), "
+        f"{c.n_test_episodes} test episodes per stage "
         f"({c.test_stages} stages), seed {c.seed} (test seeds from {c.test_seed}); "
         f"report: {run.out}"
     )

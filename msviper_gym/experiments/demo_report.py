@@ -35,6 +35,10 @@ LABELS = {
 }
 
 
+#: Levels of the MSVIPER tree drawn in the report's picture.
+TREE_PICTURE_DEPTH = 4
+
+
 def write_report(run: DemoRun) -> None:
     """Write the report directory (see :func:`_readme` for what README.md holds)."""
     from msviper_gym import report
@@ -46,6 +50,21 @@ def write_report(run: DemoRun) -> None:
         if entry.tree is not None:
             for kind, path in report.write_tree_files(entry.tree, out / "trees", name).items():
                 files[f"tree {name} {kind}"] = _rel(path, out)
+    # the top levels of the MSVIPER tree as a picture (matplotlib only)
+    main = run.policies.get("msviper")
+    if main is not None and main.tree is not None:
+        files["plot tree top"] = _rel(
+            report.plot_tree_top(
+                main.tree,
+                out / "plots" / "msviper_tree_top.png",
+                max_depth=TREE_PICTURE_DEPTH,
+                title=(
+                    f"MSVIPER tree: top {TREE_PICTURE_DEPTH} levels of {main.tree.n_nodes} "
+                    f"nodes ({main.tree.n_leaves} leaves, depth {main.tree.depth})"
+                ),
+            ),
+            out,
+        )
     # tree size and reward against samples, and its data
     histories = {LABELS.get(k, k): [d.history_] for k, d in run.distillers.items()}
     if histories:
@@ -229,21 +248,36 @@ def metrics_document(run: DemoRun) -> dict[str, Any]:
 
 def _readme(run: DemoRun) -> str:
     """README.md: the results table first, then the pictures, the trees and every setting."""
-    from msviper_gym.experiments.table1 import PAPER_TABLE1, findings
+    from msviper_gym.experiments.table1 import PAPER_TABLE1
     from msviper_gym.report import fmt, markdown_table
     from msviper_gym.tree.export import export_text
 
     c = run.config
     final = run.final_stage
     lines = [f"# MSVIPER demo: {c.env_id}", ""]
+    ms = run.distillers.get("msviper")
+    ss = run.distillers.get("ssviper")
+    size = (
+        f" The selected MSVIPER tree has **{ms.tree_.n_nodes} nodes** ({ms.tree_.n_leaves} "
+        f"leaves, depth {ms.tree_.depth})." if ms is not None else ""
+    )
+    budget = (
+        f"the same budget of {c.budget} expert-labelled trajectories each"
+        if c.budget is not None else f"N = {c.n_iter} iterations per stage"
+    )
     lines.append(
         f"The expert `{run.expert_path.name}` was distilled into decision trees with SSVIPER "
-        f"(N = {c.n_iter} iterations on the final stage, `{final}`) and MSVIPER (N = {c.n_iter} "
-        f"iterations on each stage of {' → '.join(f'`{s}`' for s in run.scenarios)}), M = "
-        f"{c.n_trajectories} expert trajectories per iteration, n_s = {c.sample_size:,} "
-        f"samples per tree, the best of the candidates by n_cv = {c.n_eval_episodes} trials. "
+        f"(VIPER on the final stage, `{final}`"
+        + (f", {len(ss.history_)} iterations" if ss is not None else "")
+        + f") and MSVIPER (DAgger on each stage of {' → '.join(f'`{s}`' for s in run.scenarios)}"
+        + (f", {len(ms.history_)} iterations" if ms is not None else "")
+        + f", linear stage weights): {budget}, at most {c.max_leaf_nodes} leaves, M = "
+        f"{c.n_trajectories or 10} trajectories per iteration, n_s = "
+        f"{c.sample_size or 30_000:,} samples per tree, the best candidate by n_cv = "
+        f"{c.n_eval_episodes or 20} trials on the final stage. These are our defaults (the "
+        "paper gives none of them for Table I). "
         f"Every policy was then tested on {c.n_test_episodes} held-out episodes per stage "
-        "(seeds no training or selection episode used)."
+        "(seeds no training or selection episode used)." + size
         + (
             " **Quick budget** (`--quick`): the numbers only show that the pipeline runs."
             if c.quick
@@ -301,7 +335,7 @@ def _readme(run: DemoRun) -> str:
         )
     )
     lines += ["", "What these numbers show (computed from the table above):", ""]
-    lines += [f"- {text}" for text in findings(ours)]
+    lines += [f"- {text}" for text in _findings(ours)]
     lines += ["", "The paper's Table I (obstacle avoidance), for reference:", ""]
     lines.append(
         markdown_table(
@@ -348,9 +382,7 @@ def _readme(run: DemoRun) -> str:
             "One point per iteration (candidate tree): its node count and its reward/ts in "
             "the selection trials, against the samples aggregated in D so far; the star is "
             "the selected tree; dotted lines mark where MSVIPER moves to the next stage. "
-            "SSVIPER's selection trials run on the final stage, MSVIPER's are spread over "
-            "every stage, so the two reward curves are not on the same footing (the test "
-            "results above are). "
+            "Both methods' selection trials run on the final stage. "
             f"Data: [`{run.files['data learning curves']}`]"
             f"({run.files['data learning curves']}).",
         ]
@@ -388,6 +420,15 @@ def _readme(run: DemoRun) -> str:
             )
             lines.append("")
         main = run.policies.get("msviper", trees[-1][1])
+        if "plot tree top" in run.files:
+            lines += [
+                f"The top {TREE_PICTURE_DEPTH} levels of the {main.label} tree (left branch: "
+                "the test holds; grey boxes stand for the subtree below, with its stored "
+                "majority action):",
+                "",
+                f"![the top of the MSVIPER tree]({run.files['plot tree top']})",
+                "",
+            ]
         lines += [
             f"The top of the {main.label} tree (depth ≤ 3):",
             "",
@@ -404,11 +445,14 @@ def _readme(run: DemoRun) -> str:
         ["expert sha256", f"`{run.expert_info.get('sha256')}`"],
         ["expert fingerprint", f"`{run.expert_info.get('fingerprint')}`"],
         ["curriculum E", " → ".join(run.scenarios)],
-        ["N (iterations per stage)", c.n_iter],
-        ["M (trajectories per iteration)", c.n_trajectories],
+        ["budget (expert-labelled trajectories per method)", c.budget or "none (N x M per stage)"],
+        ["capacity (max leaves)", c.max_leaf_nodes],
+        ["N (iterations per stage)", c.n_iter or "from the budget"],
+        ["M (trajectories per iteration)", c.n_trajectories or "the presets' (10)"],
         ["l_t (trajectory length)", c.trajectory_length or "env time limit"],
-        ["n_s (samples per tree)", f"{c.sample_size:,}"],
-        ["n_cv (selection trials per candidate)", c.n_eval_episodes],
+        ["n_s (samples per tree)", f"{c.sample_size:,}" if c.sample_size else "the presets' "
+         "(30,000)"],
+        ["n_cv (selection trials per candidate)", c.n_eval_episodes or "the presets' (20)"],
         ["test episodes per stage", c.n_test_episodes],
         ["test stages", ", ".join(run.test_stages)],
         ["episode step cap", c.max_steps or "env time limit"],
@@ -464,6 +508,7 @@ def _readme(run: DemoRun) -> str:
 
 
 _FILE_TEXT = {
+    "plot tree top": "the top levels of the MSVIPER tree (picture)",
     "plot learning curves": "tree size and candidate reward against samples (plot)",
     "data learning curves": "the data of that plot, one row per iteration (CSV)",
     "trajectories compared": "every policy's path on the trajectory seed, one picture",
@@ -540,6 +585,41 @@ def _fix_section(run: DemoRun) -> list[str]:
             f"![before and after the fix]({run.files['fix trajectories compared']})",
         ]
     return lines
+
+
+def _findings(ours: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Plain statements of one demo run's table (computed, whatever they say), beside the
+    paper's Table I."""
+    from msviper_gym.experiments.table1 import LABELS as T1_LABELS
+    from msviper_gym.experiments.table1 import PAPER_TABLE1
+
+    out: list[str] = []
+    ex = ours.get("expert", {}).get("reward_per_timestep")
+    p_ex = PAPER_TABLE1["expert"]["reward_per_timestep"]
+    for name in ("msviper", "ssviper"):
+        mine = ours.get(name)
+        if not mine or ex is None:
+            continue
+        r = mine["reward_per_timestep"]
+        p = PAPER_TABLE1[name]["reward_per_timestep"]
+        share = f"{r / ex:.0%} of the expert's" if ex > 0 and r >= 0 else f"{r - ex:+.3f} vs the expert"
+        out.append(
+            f"{T1_LABELS[name]}'s reward/ts is {r:.3f}, {share} ({ex:.3f}), with "
+            f"{mine['nodes']} nodes (the paper: {p / p_ex:.0%} of its expert, "
+            f"{PAPER_TABLE1[name]['nodes']:.0f} nodes)."
+        )
+    ms, ss = ours.get("msviper"), ours.get("ssviper")
+    if ms and ss:
+        diff = ms["reward_per_timestep"] - ss["reward_per_timestep"]
+        word = (
+            "higher than" if diff > 5e-4 else "lower than" if diff < -5e-4
+            else "equal to three decimals to"
+        )
+        out.append(
+            f"MSVIPER's reward/ts is {word} SSVIPER's ({diff:+.3f}) in this one run; "
+            "Table I (reports/table1) compares them over three seeds with intervals."
+        )
+    return out
 
 
 def _describe_file(key: str, run: DemoRun) -> str:
