@@ -421,6 +421,9 @@ class Distiller(BaseEstimator):
             raise DistillerParamError(
                 "resume=True needs run_dir, the directory of the run to resume"
             )
+        # the env and the expert are checked before the run directory is created
+        factory = as_env_factory(make_env if make_env is not None else env_id)
+        expert = as_expert(expert)
         if run is not None:
             run.ensure_writable()
             if run.exists() and not resume:
@@ -428,8 +431,6 @@ class Distiller(BaseEstimator):
                     f"{str(run.path)!r} already holds a distillation run; resume it (resume=True, "
                     "CLI --resume) or choose an empty directory"
                 )
-        factory = as_env_factory(make_env if make_env is not None else env_id)
-        expert = as_expert(expert)
         weighting = resolve_weighting(self.weighting, expert)
         scenarios = self._resolve_scenarios(factory)
         if self.eval_scenarios is None or self.eval_scenarios == "all":

@@ -221,3 +221,13 @@ def test_resume_refuses_a_lost_manifest_and_a_damaged_one_before_deleting(
     assert sorted(p.name for p in (out / "data").iterdir()) == files
     (out / "manifest.json").write_text(json.dumps(manifest))
     assert distill(expert_zip, out, "--quiet", "--resume") == 0
+
+
+def test_the_api_checks_the_expert_before_creating_the_run_directory(tmp_path) -> None:
+    from msviper_gym.distill import make_distiller
+    from msviper_gym.experts import ExpertError
+
+    distiller = make_distiller("bc", run_dir=tmp_path / "run", verbose=0)
+    with pytest.raises(ExpertError, match="does not exist"):
+        distiller.fit(tmp_path / "missing.zip", env_id="CartPole-v1")
+    assert not (tmp_path / "run").exists()
