@@ -17,6 +17,7 @@ the repository:
    tree (else the first Table I tree) visit.
 
 Everything is seeded; rerun the command after new trees are committed (e.g. a Table I rerun).
+``--render-only`` rewrites the README from ``results.json`` without running anything.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from msviper_gym.verify import compile_for_tree, load_spec, verify
 from msviper_gym.verify.repair import repair_tree
 from msviper_gym.verify.robustness import certify_states, plot_robustness
 
-__all__ = ["SEED_OFFSET", "main", "run_study"]
+__all__ = ["SEED_OFFSET", "main", "render", "run_study"]
 
 #: Offset of the study's evaluation episodes within each seed's block of the TEST range (Table I
 #: uses offsets 0.., the demo's fixes 500..).
@@ -304,7 +305,7 @@ def _markdown(res: dict[str, Any]) -> str:
         L += ["## Repair (`verified-repair`) and what it does in `crowd`", "",
               f"Held-out `crowd` episodes: {res['episodes']} per tree, the same seeds before and "
               f"after (TEST range, offset {res['seed_offset']}).", "",
-              "| tree | nodes | N+ | leaves edited | rounds | all proved after | success before → "
+              "| tree | nodes | N+ | leaf edits | rounds | all proved after | success before → "
               "after | collisions before → after | timeouts before → after |",
               "|---|---:|---:|---:|---:|---|---|---|---|"]
         for r in rep:
@@ -344,12 +345,14 @@ def _findings(res: dict[str, Any], props: list[str], short: dict[str, str]) -> l
         held = [r["tree"] if r["group"] == "table1" else f"{r['group']}/{r['tree']}"
                 for r in rows if r["properties"][p]["status"] == "holds"]
         frac = [r["properties"][p]["violating"] / max(r["properties"][p]["meeting"], 1)
-                for r in rows if r["properties"][p]["meeting"]]
+                for r in rows if r["properties"][p]["status"] != "holds"]
         out.append(
             f"- {short[p]} `{p}` holds for {len(held)} of {len(rows)} trees"
             + (f" ({', '.join(held[:8])}{', ...' if len(held) > 8 else ''})" if held else "")
-            + (f"; where it fails, a median {100 * float(np.median(frac)):.0f}% of the leaves "
-               "meeting its region break it" if frac else "") + "."
+            + (f"; where it fails, a median {100 * float(np.median(frac)):.1f}% of the leaves "
+               "meeting its region break it ("
+               f"{min(r['properties'][p]['violating'] for r in rows if r['properties'][p]['status'] != 'holds')}"
+               " leaf or more)" if frac else "") + "."
         )
     rep = [r for r in rows if "repair" in r]
     if rep:
@@ -375,7 +378,29 @@ def _findings(res: dict[str, Any], props: list[str], short: dict[str, str]) -> l
                 f"with {res['episodes']} episodes a difference of one episode is "
                 f"{100 / res['episodes']:.0f} points)."
             )
+    rob = {k: v for k, v in res.get("robustness", {}).items()
+           if not k.startswith("_") and "repaired" not in k}
+    if rob:
+        one = [v["cell_flips_share_1"] for v in rob.values() if v.get("cell_flips_share_1")
+               is not None]
+        med = [v["linf_radius"]["median"] for v in rob.values() if v.get("linf_radius")]
+        if one and med:
+            out.append(
+                f"- Robustness: one occupancy-cell flip changes the action in {100 * min(one):.0f}"
+                f"–{100 * max(one):.0f}% of the visited states, and the median L∞ radius of the "
+                f"goal distance and angle is {min(med):.3g}–{max(med):.3g}: the trees' actions "
+                "hinge on single cells, and on changes of the goal's distance (m) or angle (rad) of "
+                "that size."
+            )
     return out
+
+
+def render(out: Path) -> Path:
+    """Rewrite ``out/README.md`` from ``out/results.json`` (no trees are run)."""
+    res = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    path = out / "README.md"
+    path.write_text(_markdown(res), encoding="utf-8")
+    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -389,8 +414,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="held-out crowd episodes per tree (default 20)")
     parser.add_argument("--robustness-episodes", type=int, default=3,
                         help="crowd episodes whose states get certificates (default 3)")
+    parser.add_argument("--render-only", action="store_true",
+                        help="only rewrite README.md from the folder's results.json")
     args = parser.parse_args(argv)
     root = Path(args.root).resolve()
+    if args.render_only:
+        render(root / args.out)
+        return 0
     run_study(root, root / args.out, spec_path=root / args.spec, episodes=args.episodes,
               robustness_episodes=args.robustness_episodes)
     return 0
