@@ -49,11 +49,9 @@ __all__ = ["GenerationError", "WarehouseLayout", "reachable_cells", "sample_layo
 
 #: Side (m) of a flood-fill cell of the connectivity check.
 GRID_CELL = 0.1
-_DOOR_OFFSET = 0.6    # a route passes a door through points this far either side of it
 _POINT_TRIES = 30     # tries for one room waypoint with clear legs
 _ROUTE_TRIES = 6      # tries for one route
 _BOX_TRIES = 30       # tries per box
-_KEEPOUT = 1.0        # workers start this far (surface to surface) from the robot
 
 
 class GenerationError(ScenarioError):
@@ -478,7 +476,8 @@ class _Attempt:
     def _door_point(self, door: int, room: int) -> tuple[float, float]:
         cx, cy, _, nx, ny = self.doors[door]
         sign = -1.0 if self.door_rooms[door, 0] == room else 1.0
-        return cx + sign * _DOOR_OFFSET * nx, cy + sign * _DOOR_OFFSET * ny
+        off = self.s.target.door_offset
+        return cx + sign * off * nx, cy + sign * off * ny
 
     def _room_point(self, room: int, rad: float, ends: list[tuple[float, float]]) -> tuple[float, float] | None:
         x0, y0, x1, y1 = self.rooms[room]
@@ -637,7 +636,7 @@ class _Attempt:
             nxt = (leg + 1) % len(wroute)
             f = rng.random()
             wx, wy = wroute[leg] + f * (wroute[nxt] - wroute[leg])
-            if math.hypot(wx - robot[0], wy - robot[1]) < r + wrad + _KEEPOUT:
+            if math.hypot(wx - robot[0], wy - robot[1]) < r + wrad + t.start_keepout:
                 continue
             if any(math.hypot(wx - q[0], wy - q[1]) < wrad + q[2] + 0.1 for q in people):
                 continue

@@ -120,6 +120,8 @@ class TargetConfig:
     fov_deg: float = 120.0
     range: float = 6.0
     memory: float = 3.0
+    door_offset: float = 0.6
+    start_keepout: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,7 @@ class FollowConfig:
 
     band: Range = (0.8, 2.0)
     ahead_angle_deg: float = 60.0
+    walking_speed: float = 0.1
     find_range: float = 3.0
     success_share: float = 0.7
     lose_time: float = 10.0
@@ -269,10 +272,13 @@ _TARGET: dict[str, Checker] = {
     "fov_deg": _float(1.0, 360.0),
     "range": _positive(),
     "memory": _float(0.0),
+    "door_offset": _float(0.0, 2.0),
+    "start_keepout": _float(0.0),
 }
 _FOLLOWING: dict[str, Checker] = {
     "band": _range(0.0),
     "ahead_angle_deg": _float(0.0, 180.0),
+    "walking_speed": _float(0.0),
     "find_range": _positive(),
     "success_share": _float(0.0, 1.0),
     "lose_time": _positive(finite=False),

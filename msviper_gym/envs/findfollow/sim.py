@@ -66,7 +66,7 @@ _NEVER = 10**9  # the steps out of view of a person not yet seen
 # per-world constants
 (C_SUCCESS, C_COLLISION, C_PROGRESS, C_STEP, C_EXIT_BONUS, C_FOLLOW, C_TOO_CLOSE, C_LOST,
  C_BAND_LO, C_BAND_HI, C_COS_AHEAD, C_FIND_RANGE, C_SUCCESS_SHARE, C_LOSE_TIME, C_EXIT_DEPTH,
- C_RANGE, C_HALF_FOV, C_MEMORY, C_DT, C_MAX_GOAL, N_C) = range(21)
+ C_RANGE, C_HALF_FOV, C_MEMORY, C_DT, C_MAX_GOAL, C_WALKING, N_C) = range(22)
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -202,7 +202,7 @@ def _advance(
         vy = ped_vel[b, 0, 1]
         sp = math.sqrt(vx * vx + vy * vy)
         ahead = False
-        if sp > 0.1 and d > 1e-9:
+        if sp > c[C_WALKING] and d > 1e-9:
             ahead = -(dx * vx + dy * vy) / (d * sp) > c[C_COS_AHEAD]
         following = visible and c[C_BAND_LO] <= d <= c[C_BAND_HI] and not ahead
         if following and not resetting:
@@ -300,6 +300,7 @@ def _constants(s: Scenario, dt: float, max_goal: float) -> NDArray[np.float64]:
     c[C_EXIT_BONUS], c[C_FOLLOW], c[C_TOO_CLOSE], c[C_LOST] = rw.exit_bonus, rw.follow, rw.too_close, rw.lost
     c[C_BAND_LO], c[C_BAND_HI] = f.band
     c[C_COS_AHEAD] = math.cos(math.radians(f.ahead_angle_deg))
+    c[C_WALKING] = f.walking_speed
     c[C_FIND_RANGE], c[C_SUCCESS_SHARE] = f.find_range, f.success_share
     # memory and lose_time are counted in whole steps out of view
     c[C_LOSE_TIME] = round(f.lose_time / dt) if math.isfinite(f.lose_time) else math.inf
