@@ -361,7 +361,13 @@ class VerifiedRepairModifier:
     options: Mapping[str, Any] = {"spec": None, "allowed_actions": None, "max_rounds": 50}
 
     def modify(self, tree: Any, findings: Findings, context: DetectionContext) -> dict[str, Any]:
-        """Repair ``tree`` (a copy) in place; returns the repair's summary."""
+        """Repair ``tree`` (a copy) in place; returns the repair's summary.
+
+        With no findings nothing is changed (the contract: a modifier edits what was found);
+        otherwise every property of the spec is repaired and proved.
+        """
+        if not findings.items:
+            return {"edits": [], "n_plus": 0, "note": "no violating leaves were found"}
         compiled = findings.data.get("compiled") or _compiled(context, f"modifier {self.name!r}")
         allowed = context.option("allowed_actions")
         if allowed is not None and not isinstance(allowed, (list, tuple)):

@@ -107,3 +107,13 @@ def test_the_detector_needs_a_spec() -> None:
     tree = random_tree(7)
     with pytest.raises(SpecError, match="needs a spec"):
         fix_tree(tree, VerifiedRepairDetector(), VerifiedRepairModifier())
+
+
+def test_no_findings_change_nothing() -> None:
+    from msviper_gym.plugins import DetectionContext, Findings
+
+    tree = random_tree(7, n_splits=14)
+    copy = tree.copy()
+    notes = VerifiedRepairModifier().modify(copy, Findings("verified-repair"),
+                                            DetectionContext.for_tree(tree))
+    assert notes["n_plus"] == 0 and copy.n_plus() == 0 and copy.n_nodes == tree.n_nodes
