@@ -1,7 +1,7 @@
 """The environment families of msviper-gym.
 
 Each family lives in its own subpackage (``msviper_gym.envs.indoor``,
-``msviper_gym.envs.findfollow``) with the same parts:
+``msviper_gym.envs.findfollow``, ``msviper_gym.envs.terrain``) with the same parts:
 the env, its scenario loader and world generator, the batched vector env and the renderer.
 Subpackages load lazily, so importing one family does not pull in the others' dependencies.
 """
@@ -14,10 +14,12 @@ from typing import Any
 _INDOOR = ["IndoorEnv", "IndoorVectorEnv", "make_indoor_env", "make_indoor_vector_env"]
 _FINDFOLLOW = ["FindFollowEnv", "FindFollowVectorEnv", "make_findfollow_env",
                "make_findfollow_vector_env"]
-__all__ = _INDOOR + _FINDFOLLOW
+_TERRAIN = ["TerrainEnv", "make_terrain_vector_env"]
+__all__ = _INDOOR + _FINDFOLLOW + _TERRAIN
 
 _LAZY = {name: "msviper_gym.envs.indoor" for name in _INDOOR}
 _LAZY.update({name: "msviper_gym.envs.findfollow" for name in _FINDFOLLOW})
+_LAZY.update({name: "msviper_gym.envs.terrain" for name in _TERRAIN})
 
 
 def __getattr__(name: str) -> Any:
