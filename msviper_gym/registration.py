@@ -172,7 +172,15 @@ def env_record(env_id: str) -> EnvRecord:
 def scenario_set(env_id: str) -> Any:
     """The scenario set of a registered env (its names, ``curriculum``, ``timesteps`` ...), read
     from the registry's ``scenario_file`` without building an env; ``None`` for an id that no
-    msviper-gym registry lists or whose record names no scenario file."""
+    msviper-gym registry lists or whose record names no scenario file.
+
+    The path of a scenario-set file (``*.toml``: stages of any env ids with their ``gym.make``
+    keyword arguments, e.g. ``envs/highway.toml``) is read by
+    :func:`msviper_gym.scenario_sets.load_scenario_set`."""
+    from msviper_gym.scenario_sets import is_scenario_set_file, load_scenario_set
+
+    if is_scenario_set_file(env_id):
+        return load_scenario_set(env_id)
     if not _RECORDS:
         register_envs()
     record = _RECORDS.get(env_id.rpartition(":")[2])
