@@ -426,7 +426,7 @@ def plot_interval_curves(
     """
     if not panels or not any(p.get("curves") for p in panels):
         raise ReportError("plot_interval_curves needs at least one curve")
-    fig = _new_figure(5.2 * len(panels), 4.4)
+    fig = _new_figure(max(7.0, 5.2 * len(panels)), 4.4)
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     for ax, panel in zip(axes, panels, strict=True):
         scale = 100.0 if panel.get("percent") else 1.0
@@ -444,7 +444,14 @@ def plot_interval_curves(
             if lo is not None and hi is not None:
                 ax.axhspan(float(lo) * scale, float(hi) * scale, color=color, alpha=0.08, lw=0)
         if logx:
+            from matplotlib.ticker import FuncFormatter, NullLocator
+
             ax.set_xscale("log", base=2)
+            ticks = sorted({float(v) for x, *_ in panel.get("curves", {}).values() for v in x})
+            if len(ticks) <= 12:
+                ax.set_xticks(ticks)
+                ax.xaxis.set_minor_locator(NullLocator())
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
         ax.set_xlabel(xlabel)
         ax.set_ylabel(panel.get("ylabel", ""))
         ax.grid(alpha=0.3)

@@ -302,3 +302,13 @@ def test_a_tiny_two_seed_run_writes_the_report(tmp_path) -> None:
                     for m, e in row.items() if m != "_seeds"} for s, row in per_seed.items()}
 
     assert measured(again.data["per_seed"]) == measured(data["per_seed"])
+
+
+def test_rate_intervals_stay_between_zero_and_one() -> None:
+    iv = t_interval([0.9, 1.0, 1.0], bounds=(0.0, 1.0))
+    assert iv["hi"] == 1.0 and iv["lo"] < 0.9
+    data = synthetic_data()
+    for row in data["per_seed"].values():
+        row["expert"]["success_rate"] = 1.0
+    data["per_seed"]["0"]["expert"]["success_rate"] = 0.9
+    assert aggregate(data)["expert"]["success_rate"]["hi"] == 1.0

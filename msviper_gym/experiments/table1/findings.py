@@ -35,6 +35,10 @@ MEASURES = {
 }
 
 
+#: Rates, whose t intervals are clipped to [0, 1].
+RATES = {"success_rate": (0.0, 1.0), "collision_rate": (0.0, 1.0)}
+
+
 def _policies(data: Mapping[str, Any]) -> list[str]:
     return ["expert", *data["config"]["methods"]]
 
@@ -52,7 +56,7 @@ def aggregate(data: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         rows = [data["per_seed"][s][name] for s in seeds]
         out[name] = {}
         for key, row_key in MEASURES.items():
-            entry = t_interval([r.get(key) for r in rows])
+            entry = t_interval([r.get(key) for r in rows], bounds=RATES.get(key))
             if row_key is not None and all(r.get("episodes") for r in rows):
                 entry["boot"] = bootstrap_interval([r["episodes"] for r in rows], row_key)
             out[name][key] = entry
@@ -118,7 +122,7 @@ def sweep_summary(data: Mapping[str, Any]) -> dict[str, dict[str, dict[str, Any]
             rows = [data["per_seed"][s][m]["sweep"][cap] for s in seeds]
             out[m][cap] = {}
             for key in ("reward_per_timestep", "success_rate", "nodes"):
-                entry = t_interval([r[key] for r in rows])
+                entry = t_interval([r[key] for r in rows], bounds=RATES.get(key))
                 if MEASURES[key] and all(r.get("episodes") for r in rows):
                     entry["boot"] = bootstrap_interval([r["episodes"] for r in rows],
                                                        MEASURES[key])
@@ -226,7 +230,8 @@ def findings(data: Mapping[str, Any], agg: Mapping[str, Mapping[str, Any]],
         out.append(
             f"Target (MSVIPER at the default capacity): reward/ts {_pct(t['reward_share'])} of "
             f"the expert's ({'met' if t['reward_met'] else 'not met'}: ≥ 95%), success "
-            f"{100 * t['success_gap']:+.0f} points below the expert's "
+            f"{abs(100 * t['success_gap']):.0f} points "
+            f"{'below' if t['success_gap'] >= 0 else 'above'} the expert's "
             f"({'met' if t['success_met'] else 'not met'}: ≤ 5), {t['nodes']:.0f} nodes "
             f"({'met' if t['nodes_met'] else 'not met'}: ≤ 411)."
         )

@@ -25,8 +25,11 @@ N_BOOT = 2000
 _BOOT_SEED = 20_260_101
 
 
-def t_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
-    """Mean, sample std and the t interval of ``values`` (``lo``/``hi`` ``None`` for n < 2)."""
+def t_interval(
+    values: Sequence[float], level: float = 0.95, bounds: tuple[float, float] | None = None
+) -> dict[str, Any]:
+    """Mean, sample std and the t interval of ``values`` (``lo``/``hi`` ``None`` for n < 2),
+    clipped to ``bounds`` when given (a rate's interval stays in [0, 1])."""
     from scipy import stats
 
     arr = np.asarray([v for v in values if v is not None], dtype=float)
@@ -38,8 +41,10 @@ def t_interval(values: Sequence[float], level: float = 0.95) -> dict[str, Any]:
         return {"mean": mean, "std": 0.0, "lo": None, "hi": None, "n": n, "values": arr.tolist()}
     std = float(arr.std(ddof=1))
     half = float(stats.t.ppf(0.5 + level / 2, n - 1)) * std / np.sqrt(n)
-    return {"mean": mean, "std": std, "lo": mean - half, "hi": mean + half, "n": n,
-            "values": arr.tolist()}
+    lo, hi = mean - half, mean + half
+    if bounds is not None:
+        lo, hi = max(lo, bounds[0]), min(hi, bounds[1])
+    return {"mean": mean, "std": std, "lo": lo, "hi": hi, "n": n, "values": arr.tolist()}
 
 
 def episode_statistic(key: str) -> Callable[[Sequence[Mapping[str, Any]]], float]:

@@ -222,8 +222,8 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
         report.plot_interval_curves(
             [{"ylabel": "nodes (CART grown to purity)", "curves": panel_curves}],
             out / "size_vs_samples.png",
-            title=f"Tree size against `{final}` samples, the same fit for every method",
-            xlabel=f"expert-labelled `{final}` samples from the method's D", logx=True)
+            title=f"Tree size against {final} samples: the same fit for every method",
+            xlabel=f"expert-labelled {final} samples drawn from the method's D", logx=True)
         lines += [
             "", "## Tree size against samples, on the same final-stage states", "",
             "![tree size against samples](size_vs_samples.png)", "",
