@@ -55,6 +55,14 @@ def sweep_panels(data: Mapping[str, Any], sweep: Mapping[str, Any],
     return panels
 
 
+def _distil_seconds(entry: Mapping[str, Any]) -> float | None:
+    """The seconds a distillation's iterations took (their recorded wall times summed)."""
+    history = entry.get("history")
+    if not history:
+        return None
+    return float(sum(r.get("wall_time") or 0.0 for r in history))
+
+
 def _iv(entry: Mapping[str, Any] | None, kind: str = "float", digits: int = 3) -> str:
     from msviper_gym.report import fmt_interval
 
@@ -262,10 +270,12 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
                               fmt(e.get("nodes"), "int"), fmt(e.get("depth"), "int"),
                               fmt(e.get("best_index"), "int"),
                               fmt(e.get("total_samples"), "int"),
-                              fmt(e.get("fit_time"), digits=0)])
+                              fmt(_distil_seconds(e), digits=0)])
     lines.append(markdown_table(["seed", "policy", "reward/ts", "success", "collision", "nodes",
-                                 "depth", "selected iteration", "samples in D",
+                                 "depth", "selected iteration (from 0)", "samples in D",
                                  "distil time (s)"], seed_rows))
+    lines.append("distil time: the sum of the run's iteration times (rollouts, fit, selection "
+                 "trials), so a resumed run reports the time its iterations took when they ran.")
     lines += ["", "## Settings", ""]
     settings = [[k, f"`{v}`"] for k, v in c.items()]
     settings.append(["expert fingerprint", f"`{data['expert']['fingerprint']}`"])
@@ -275,7 +285,12 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
     lines.append(markdown_table(["setting", "value"], settings, align=["l", "l"]))
     lines += [
         "",
-        f"Wall time: {data['wall_time']:.0f} s on {data.get('machine', 'n/a')}.",
+        (f"Wall time of this invocation: {data['wall_time']:.0f} s"
+         + (" (resumed: every distillation and test read back from `runs/`)"
+            if c.get("resume") else "")
+         + f" on {data.get('machine', 'n/a')}; the distillation iterations took "
+         f"{sum(_distil_seconds(data['per_seed'][s][m]) or 0 for s in seeds for m in methods):.0f}"
+         " s in all when they ran."),
         "",
         "Files: `results.json` (every measure and test episode, per seed), "
         "`capacity_sweep.png`/`.csv`, `size_vs_samples.png`/`.csv`, `trees/seed<S>-<method>.json` "
