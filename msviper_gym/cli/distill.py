@@ -59,6 +59,15 @@ def _scenario_list(text: str | None) -> list[str] | None:
     return names
 
 
+def _name_list(text: str | None, option: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",")]
+    if not all(names):
+        raise CliDistillError(f"{option} got {text!r}; expected names separated by commas")
+    return names
+
+
 def _check_output_file(path: str) -> None:
     """Fail before any work when ``path`` cannot be written."""
     target = Path(path)
@@ -125,7 +134,12 @@ def _run_distill(args: argparse.Namespace) -> int:
         vec_normalize=args.vecnormalize,
         trust=args.trust_pickle,
     )
-    distiller.fit(expert, env_id=args.env, resume=args.resume)
+    distiller.fit(
+        expert,
+        env_id=args.env,
+        resume=args.resume,
+        feature_names=_name_list(args.feature_names, "--feature-names"),
+    )
 
     best = distiller.history_[distiller.best_index_]
     console = Console()
@@ -157,7 +171,7 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from msviper_gym.evaluation import evaluate
-    from msviper_gym.rollouts import GymEnvFactory
+    from msviper_gym.rollouts import env_factory
 
     if args.json is not None:
         _check_output_file(args.json)
@@ -166,7 +180,7 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     policy = load_policy(args.policy, vec_normalize=args.vecnormalize, trust=args.trust_pickle)
     result = evaluate(
         policy,
-        GymEnvFactory(args.env),
+        env_factory(args.env),
         args.scenario,
         args.episodes,
         args.seed,
@@ -214,7 +228,16 @@ def register(subparsers: Any) -> None:
         description="Distil an SB3 expert into a decision tree; the run directory --out keeps "
         "every iteration so that --resume continues an interrupted run.",
     )
-    p.add_argument("--env", required=True, help="Gymnasium env id, e.g. MSViper/Indoor-v0")
+    p.add_argument(
+        "--env", required=True,
+        help="Gymnasium env id (MSViper/Indoor-v0, CartPole-v1, ...) or a scenario-set file "
+        "(envs/highway.toml)",
+    )
+    p.add_argument(
+        "--feature-names",
+        help="comma-separated names of the observation's features, for an env without a "
+        "feature layout (default: the env's layout, else x[0], x[1], ...)",
+    )
     p.add_argument("--expert", required=True, help="SB3 model .zip (PPO, A2C or DQN)")
     p.add_argument("--algo", choices=list(PRESET_NAMES), default="msviper", help="preset (msviper)")
     p.add_argument("--out", required=True, help="run directory")
@@ -241,7 +264,7 @@ def register(subparsers: Any) -> None:
         description="Run a policy (tree .json or SB3 .zip) for some episodes and print metrics.",
     )
     e.add_argument("policy", help="tree .json or SB3 model .zip")
-    e.add_argument("--env", required=True, help="Gymnasium env id")
+    e.add_argument("--env", required=True, help="Gymnasium env id or scenario-set file (.toml)")
     e.add_argument("--scenario", help="scenario name (default: the env's default)")
     e.add_argument("--episodes", type=positive_int, default=20)
     e.add_argument("--seed", type=non_negative_int, default=0)

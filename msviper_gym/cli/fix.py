@@ -81,11 +81,11 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
 def _env(env_id: str | None) -> Any:
     if env_id is None:
         return None
-    from msviper_gym.rollouts import GymEnvFactory
+    from msviper_gym.rollouts import env_factory
 
-    factory = GymEnvFactory(env_id)
-    _ = factory.spec  # an unknown id fails here, with the nearest registered one
-    return factory
+    # an env id (an unknown one fails here, with the nearest registered one) or a scenario-set
+    # file (*.toml, its stages' spaces checked)
+    return env_factory(env_id)
 
 
 def report_paths(out: str | os.PathLike[str]) -> tuple[Path, Path]:
@@ -207,7 +207,7 @@ def _common(p: argparse.ArgumentParser, *, env_required: bool) -> None:
     p.add_argument("tree", metavar="TREE", help="tree file (JSON)")
     p.add_argument(
         "--env", metavar="ID", required=env_required,
-        help="Gymnasium env id to run the tree in (e.g. MSViper/Indoor-v0)",
+        help="Gymnasium env id or scenario-set file (.toml) to run the tree in (e.g. MSViper/Indoor-v0)",
     )
     p.add_argument("--scenario", metavar="S", default=None, help="scenario of the env")
     p.add_argument(

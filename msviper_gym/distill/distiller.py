@@ -65,11 +65,13 @@ from msviper_gym.rollouts import (
     RolloutEngine,
     Rollouts,
     StudentActor,
+    adapt_expert,
     as_env_factory,
     check_backend,
     describe_factory,
     probe_env,
 )
+from msviper_gym.rollouts.any_env import feature_names_layout
 from msviper_gym.seeds import EVAL_BASE as _EVAL_BASE
 from msviper_gym.seeds import EVAL_SPAN as _EVAL_SPAN
 from msviper_gym.seeds import TRAIN_SPAN as _TRAIN_SPAN
@@ -392,7 +394,13 @@ class Distiller(BaseEstimator):
 
     # ------------------------------------------------------------------ fit
     def fit(
-        self, expert: Any, make_env: Any = None, *, env_id: str | None = None, resume: bool = False
+        self,
+        expert: Any,
+        make_env: Any = None,
+        *,
+        env_id: str | None = None,
+        resume: bool = False,
+        feature_names: Sequence[str] | None = None,
     ) -> Distiller:
         """Run the distillation; return ``self`` with ``tree_`` and the other learned attributes.
 
@@ -402,9 +410,15 @@ class Distiller(BaseEstimator):
             Anything :func:`~msviper_gym.experts.as_expert` accepts (an SB3 model, the path of
             its ``.zip``, a batched callable, an Expert).
         make_env:
-            A factory ``make_env(scenario, seed) -> Env`` or an env id.
+            A factory ``make_env(scenario, seed) -> Env``, an env id or a scenario-set file
+            (``*.toml``, see :mod:`msviper_gym.scenario_sets`). Any Gymnasium env with a
+            Discrete action space and a Box (or flattenable) observation works; an expert
+            trained on the unflattened observation is fed them unflattened.
         env_id:
-            An env id, instead of ``make_env``.
+            An env id (or scenario-set file), instead of ``make_env``.
+        feature_names:
+            Names of the observation's features, for an env that declares no feature layout
+            (one per entry of the flat observation); without either, ``x[0]``, ``x[1]``, ...
         resume:
             Continue the run saved in ``run_dir`` from its last finished iteration (it must have
             been started with the same settings); a ``run_dir`` without a run starts fresh.
@@ -441,7 +455,10 @@ class Distiller(BaseEstimator):
             eval_scenarios = list(self.eval_scenarios)
         if not eval_scenarios:
             raise DistillerParamError("eval_scenarios must not be empty")
-        env = _probe_envs(factory, [*scenarios, *eval_scenarios], expert, int(self.seed))
+        env = _probe_envs(
+            factory, [*scenarios, *eval_scenarios], expert, int(self.seed), feature_names
+        )
+        expert = env.expert  # fed flat observations, unflattened for it when it needs that
         # l_t and the evaluation step cap, per scenario
         l_t = {e: int(self.trajectory_length or env.horizons[e] or 1000) for e in scenarios}
         eval_steps = {
@@ -898,24 +915,37 @@ class _EnvInfo:
     feature_names: list[str] | None
     layout: list[dict[str, Any]] | None
     info: Any  # the rollouts.EnvInfo the evaluation runner reuses
+    expert: Any = None  # the expert, adapted to the flat observations (adapt_expert)
 
 
-def _probe_envs(factory: Any, scenarios: list[Any], expert: Expert, seed: int) -> _EnvInfo:
+def _probe_envs(
+    factory: Any,
+    scenarios: list[Any],
+    expert: Expert,
+    seed: int,
+    feature_names: Sequence[str] | None = None,
+) -> _EnvInfo:
     """Make one env per distinct scenario (:func:`~msviper_gym.rollouts.probe_env`): this checks
     every scenario name and the expert's spaces before any work, and reads each scenario's
     horizon; the first scenario's env gives the spaces, the feature layout and the action
     table."""
     info = probe_env(factory, list(dict.fromkeys(scenarios)), seed=seed)
+    expert = adapt_expert(expert, info.observation_space)
     for obs_space, act_space in info.spaces.values():
         expert.check_spaces(obs_space, act_space)
     layout = info.layout
+    if feature_names is not None:
+        layout = feature_names_layout(
+            feature_names, int(np.prod(info.observation_space.shape)), layout
+        )
     return _EnvInfo(
         spaces=(info.observation_space, info.action_space),
         horizons=dict(info.horizons),
         action_names=info.action_names,
-        feature_names=info.feature_names,
+        feature_names=list(layout.names) if layout is not None else None,
         layout=layout.to_list() if layout is not None and hasattr(layout, "to_list") else None,
         info=info,
+        expert=expert,
     )
 
 

@@ -8,6 +8,12 @@ See :mod:`msviper_gym.rollouts.engine` for the backends and the determinism guar
 """
 
 from msviper_gym.rollouts.actors import Actor, BetaMixture, ExpertActor, StudentActor, as_actor
+from msviper_gym.rollouts.any_env import (
+    FlatInputExpert,
+    ScenarioSetFactory,
+    adapt_expert,
+    env_factory,
+)
 from msviper_gym.rollouts.engine import (
     BACKENDS,
     BackendError,
@@ -50,20 +56,24 @@ __all__ = [
     "EnvInfoError",
     "Episode",
     "ExpertActor",
+    "FlatInputExpert",
     "GymEnvFactory",
     "RolloutEngine",
     "RolloutError",
     "Rollouts",
+    "ScenarioSetFactory",
     "StepRecording",
     "StudentActor",
     "UnknownScenarioError",
     "actor_rng",
+    "adapt_expert",
     "as_actor",
     "as_env_factory",
     "check_backend",
     "collect",
     "describe_factory",
     "env_attr",
+    "env_factory",
     "env_horizon",
     "label",
     "probe_env",

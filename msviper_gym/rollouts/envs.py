@@ -9,6 +9,10 @@ and ``ray`` backends). :class:`GymEnvFactory` is the factory for registered Gymn
   env's own batched implementation (``vector_entry_point``) to the in-process backend;
 * ``GymEnvFactory("CartPole-v1", scenarios={"short": {"max_episode_steps": 50}, "full": {}})``
   maps scenario names to ``gym.make`` keyword arguments, for envs without scenarios of their own.
+
+An env whose observation is not a 1-D Box (a ``(5, 5)`` table, a Dict) is wrapped in
+:class:`~msviper_gym.wrappers.flatten.FlatObservation`; a scenario set of several env ids is
+:class:`~msviper_gym.rollouts.any_env.ScenarioSetFactory`.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from msviper_gym.errors import (
     did_you_mean,
     unknown_name_message,
 )
+from msviper_gym.wrappers.flatten import FlatObservation, is_flat_box
 
 __all__ = [
     "VECTORIZATIONS",
@@ -150,6 +155,10 @@ class GymEnvFactory:
                     "GymEnvFactory(..., scenarios={name: make_kwargs}) or use scenario None"
                 ) from exc
             raise
+        if not is_flat_box(env.observation_space):
+            # a tree reads a vector: any flattenable space is flattened (Box of any shape,
+            # Dict, Tuple), anything else is refused here, in one line, before any rollout
+            env = FlatObservation(env)
         env.action_space.seed(int(seed))
         return env
 
@@ -193,8 +202,15 @@ class GymEnvFactory:
 
 
 def as_env_factory(obj: Any) -> Any:
-    """Return a factory for ``obj``: an env id string, a :class:`GymEnvFactory`, or a callable
-    ``make_env(scenario, seed) -> Env``."""
+    """Return a factory for ``obj``: an env id string, the path of a scenario-set file
+    (``*.toml``: a :class:`~msviper_gym.rollouts.any_env.ScenarioSetFactory`), a
+    :class:`GymEnvFactory`, or a callable ``make_env(scenario, seed) -> Env``."""
+    from msviper_gym.scenario_sets import is_scenario_set_file
+
+    if is_scenario_set_file(obj):
+        from msviper_gym.rollouts.any_env import ScenarioSetFactory
+
+        return ScenarioSetFactory(obj)
     if isinstance(obj, str):
         return GymEnvFactory(obj)
     if callable(obj):

@@ -118,6 +118,38 @@ def _scenario_list(scenarios: Any) -> list[str | None]:
     return out or [None]
 
 
+def _check_same_spaces(spaces: Mapping[str | None, tuple[Any, Any]]) -> None:
+    """One policy acts in every probed scenario: their observation and action spaces must agree
+    (a Box's shape and dtype, a Discrete's size; bounds may differ)."""
+    from gymnasium.spaces import Box, Discrete
+
+    from msviper_gym.errors import SpaceMismatchError
+
+    def key(space: Any) -> Any:
+        if isinstance(space, Box):
+            return ("Box", tuple(space.shape), str(space.dtype))
+        if isinstance(space, Discrete):
+            return ("Discrete", int(space.n), int(space.start))
+        return (type(space).__name__, repr(space))
+
+    items = list(spaces.items())
+    first, (obs0, act0) = items[0]
+    for scenario, (obs, act) in items[1:]:
+        for what, mine, theirs in (("observation", obs, obs0), ("action", act, act0)):
+            if key(mine) != key(theirs):
+                raise SpaceMismatchError(
+                    f"scenario {scenario!r} has {what} space {_brief(mine)} but scenario "
+                    f"{first!r} has {_brief(theirs)}; one policy needs the same spaces in every "
+                    "scenario it runs in"
+                )
+
+
+def _brief(space: Any) -> str:
+    shape = getattr(space, "shape", None)
+    n = getattr(space, "n", None)
+    return f"{type(space).__name__}({n if n is not None else shape})"
+
+
 def probe_env(
     make_env: Any, scenarios: str | Iterable[str | None] | None = None, *, seed: int = 0
 ) -> EnvInfo:
@@ -160,6 +192,7 @@ def probe_env(
                 )
         finally:
             env.close()
+    _check_same_spaces(spaces)
     names_of = getattr(factory, "scenario_names", None)
     names = names_of() if callable(names_of) else None
     obs_space, act_space = next(iter(spaces.values()))
