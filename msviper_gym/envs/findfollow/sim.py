@@ -25,6 +25,11 @@ per step (:func:`_advance`), what this task needs on top:
 Everything per world is a row of a few arrays, and every world carries its stage's constants,
 so a batch may mix stages and the single env (a batch of one) reproduces the vector env's rows
 bit for bit.
+
+The kernels are cached on disk (``cache=True``), and numba checks only a cached kernel's own
+source file: after editing ``msviper_gym/envs/indoor/lidar.py`` in place, delete
+``msviper_gym/envs/findfollow/__pycache__/*.nb[ic]`` too, so that :func:`_advance` (which calls
+its ray cast) is rebuilt.
 """
 
 from __future__ import annotations
