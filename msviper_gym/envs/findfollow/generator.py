@@ -655,9 +655,10 @@ class _Attempt:
         return self._layout(people, robot, exit_goal, start_room, n_shelves)
 
     def _room_of(self, x: float, y: float) -> int:
-        inside = ((self.rooms[:, 0] <= x) & (x <= self.rooms[:, 2])
-                  & (self.rooms[:, 1] <= y) & (y <= self.rooms[:, 3]))
-        return int(np.flatnonzero(inside)[0]) if inside.any() else 0
+        for k, (x0, y0, x1, y1) in enumerate(self.rooms.tolist()):
+            if x0 <= x <= x1 and y0 <= y <= y1:
+                return k
+        return 0
 
     def _exit_goal(self, room: int, robot: tuple[float, float, float]) -> NDArray[np.float64]:
         mine = [k for k, (a, b) in enumerate(self.door_rooms) if room in (a, b)]

@@ -56,6 +56,7 @@ __all__ = ["GOAL_SOURCES", "FindFollowSimulation"]
 #: Names of the goal sources, by the code the kernel writes (``info["goal_source"]``).
 GOAL_SOURCES = ("seen", "last_seen", "exit", "route")
 _SEEN, _LAST_SEEN, _EXIT, _ROUTE = range(4)
+_SOURCE_NAMES = np.array(GOAL_SOURCES, dtype=object)
 _EXIT_STAGE, _FIND_STAGE, _FOLLOW_STAGE = range(3)
 _MAX_PAUSES = 32
 _NEVER = 10**9  # the steps out of view of a person not yet seen
@@ -535,7 +536,7 @@ class FindFollowSimulation:
             "target_distance": self.fs[:, F_TDIST].copy(),
             "following": ints[:, I_FOLLOWING] == 1,
             "following_share": share,
-            "goal_source": np.array([GOAL_SOURCES[int(s)] for s in ints[:, I_SOURCE]], dtype=object),
+            "goal_source": _SOURCE_NAMES[ints[:, I_SOURCE]],
             "goal_distance": self.fs[:, F_GOAL_DIST].copy(),
             "exited": ints[:, I_EXITED] == 1,
             "path_length": self.fs[:, F_PATH].copy(),
