@@ -75,6 +75,10 @@ def test_a_scenario_set_file_is_an_env(expert_zip, tmp_path, capsys) -> None:
     assert main(["evaluate", str(out / "best_tree.json"), "--env", str(path),
                  "--scenario", "long", "--episodes", "2"]) == 0
     assert "long" in capsys.readouterr().out
+    # the detectors run the tree in the scenario set's envs too
+    assert main(["detect", "oscillation", str(out / "best_tree.json"), "--env", str(path),
+                 "--scenario", "short"]) == 0
+    assert "detector oscillation" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(

@@ -40,14 +40,16 @@ def small(**kw) -> Distiller:
 
 
 def test_cartpole_tree_of_at_most_31_nodes_reaches_the_expert_return(tmp_path) -> None:
-    d = small(run_dir=str(tmp_path / "run")).fit(balance, env_id="CartPole-v1", feature_names=NAMES)
+    d = small(n_trajectories=10, run_dir=str(tmp_path / "run")).fit(
+        balance, env_id="CartPole-v1", feature_names=NAMES
+    )
     assert d.tree_.node_count <= 31
     assert list(d.tree_.feature_names) == NAMES
     assert [f["name"] for f in d.tree_.layout] == NAMES  # the layout travels in the tree file
-    # the same held-out episodes for the tree and the expert
+    # the same 20 held-out episodes (seeds 10000-10019) for the tree and the expert
     factory = GymEnvFactory("CartPole-v1")
-    tree = evaluate(d.policy_, factory, None, 5, 10_000).summary["mean_reward"]
-    expert = evaluate(ExpertActor(as_expert(balance)), factory, None, 5, 10_000).summary["mean_reward"]
+    tree = evaluate(d.policy_, factory, None, 20, 10_000).summary["mean_reward"]
+    expert = evaluate(ExpertActor(as_expert(balance)), factory, None, 20, 10_000).summary["mean_reward"]
     assert expert == 500.0
     assert tree >= expert
 
