@@ -24,6 +24,8 @@ TINY_TABLE1 = [
     "msviper,ssviper",
     "--capacities",
     "8,128",
+    "--curve-samples",
+    "10,20",
     "--trajectories",
     "2",
     "--sample-size",

@@ -33,8 +33,9 @@ def test_every_experiment_extends_the_run_spec_and_its_defaults_pass(config) -> 
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        ({"n_iter": 0}, "n_iter must be a positive integer, got 0"),
-        ({"n_trajectories": True}, "n_trajectories must be a positive integer, got True"),
+        # (Table I and the demo also take None for these: the presets' own values)
+        ({"n_iter": 0}, "n_iter must be a positive integer"),
+        ({"n_trajectories": True}, "n_trajectories must be a positive integer"),
         ({"seeds": ()}, "seeds must be a non-empty list"),
         ({"seeds": (0, -1)}, "seeds must be a non-empty list of integers >= 0"),
         ({"seeds": (2, 2)}, "seeds must be distinct"),

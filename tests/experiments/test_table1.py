@@ -135,7 +135,8 @@ def synthetic_data(methods=("msviper", "ssviper")) -> dict:
             }
             e["size_curve"] = [{"samples": n, "nodes": n // (4 if m == "msviper" else 3),
                                 "depth": 9} for n in (100, 200)]
-            e.update(best_index=3, total_samples=5000, fit_time=1.0, final_stage_rows=900)
+            e.update(best_index=3, total_samples=5000, fit_time=1.0, final_stage_rows=900,
+                     history=[{"wall_time": 2.5}, {"wall_time": 4.0}])
             row[m] = e
         row["_seeds"] = {"test_seeds": [10 * s, 10 * s + 19]}
         per_seed[str(s)] = row
@@ -218,6 +219,9 @@ def test_the_report_is_drawn_from_the_data_alone(tmp_path) -> None:
     with (tmp_path / "capacity_sweep.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 2 * 3 * 4  # methods x seeds x capacities
+    # distil time: the iterations' own times summed (true after a resume), not fit_time
+    assert "| 0 | MSVIPER | 0.130 | 90% | 10% | 255 | 5 | 3 | 5000 | 6 |" in readme
+    assert "the distillation iterations took 39 s in all" in readme  # 2 methods x 3 seeds x 6.5
 
 
 # ---------------------------------------------------------------------------- protocols on D

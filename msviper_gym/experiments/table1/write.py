@@ -218,7 +218,11 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
                           "reward_per_timestep", "success_rate", "collision_rate"), csv_rows)
 
     # ---- tree size against final-stage samples
-    if any(curves.values()):
+    if not any(curves.values()):
+        lines += ["", "## Tree size against samples, on the same final-stage states", "",
+                  f"No method collected {min(c['curve_samples'])} `{final}` samples in every "
+                  "seed, the smallest count of `curve_samples`: no curve to draw.", ""]
+    else:
         panel_curves = {}
         for m in methods:
             pts = curves[m]
