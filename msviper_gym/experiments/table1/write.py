@@ -90,6 +90,10 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
              + " vs ".join(LABELS[m] for m in methods), ""]
     lines += ["Command:", "", "```", data.get("command") or "(library call: run_table1)", "```",
               ""]
+    for rel in ("ANALYSIS.md", "../ANALYSIS.md"):
+        if (out / rel).is_file():
+            lines += [f"What the numbers mean against the paper's: [`{rel}`]({rel}).", ""]
+            break
     n_actions = data["expert"].get("n_actions")
     lines.append(
         f"Expert `{data['expert']['path']}`"
