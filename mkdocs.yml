@@ -51,6 +51,7 @@ nav:
       - MSViper/Terrain-v0: envs/terrain.md
       - Any Gymnasium env: envs/any.md
   - Distillation: distillation.md
+  - Distilling your own env: any-env.md
   - Trees and TreePolicy: tree.md
   - Fixing trees: fixing.md
   - Verifying trees: verification.md
