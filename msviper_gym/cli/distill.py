@@ -175,18 +175,24 @@ def _run_evaluate(args: argparse.Namespace) -> int:
 
     if args.json is not None:
         _check_output_file(args.json)
-    from msviper_gym.experts import load_policy
+    from msviper_gym.experts import Expert, load_policy
+    from msviper_gym.rollouts import adapt_expert, probe_env
 
     policy = load_policy(args.policy, vec_normalize=args.vecnormalize, trust=args.trust_pickle)
+    factory = env_factory(args.env)
+    info = probe_env(factory, args.scenario, seed=args.seed)
+    if isinstance(policy, Expert):  # trained on the unflattened observation: fed it so
+        policy = adapt_expert(policy, info.observation_space)
     result = evaluate(
         policy,
-        env_factory(args.env),
+        factory,
         args.scenario,
         args.episodes,
         args.seed,
         max_steps=args.max_steps,
         backend=args.backend,
         n_workers=args.workers,
+        env_info=info,
     )
     s = result.summary
     unit = s.get("time_unit", "steps")

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 from msviper_gym.cli import main
@@ -112,3 +114,44 @@ def test_a_scenario_set_with_different_spaces_is_one_line(expert_zip, tmp_path, 
     assert main(["evaluate", str(expert_zip), "--env", str(path)]) == 1
     err = capsys.readouterr().err
     assert "stage 'acro' has observation space" in err and len(err.strip().splitlines()) == 1
+
+
+class TableEnv(gym.Env):
+    """A (2, 2) Box observation (a table, as highway-env's Kinematics is) and 2 actions;
+    reward 1 when the action is the sign of the top-right entry."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2, 2), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def _obs(self):
+        self.table = self.np_random.uniform(-1, 1, (2, 2)).astype(np.float32)
+        return self.table
+
+    def step(self, action):
+        reward = float(int(action) == int(self.table[0, 1] > 0))
+        self.t += 1
+        return self._obs(), reward, False, self.t >= 10, {}
+
+
+def test_an_sb3_expert_of_a_table_observation_is_fed_tables(tmp_path, capsys) -> None:
+    from stable_baselines3 import PPO
+
+    if "AnyEnvTest/Table-v0" not in gym.registry:
+        gym.register("AnyEnvTest/Table-v0", entry_point=TableEnv, max_episode_steps=10)
+    model = PPO("MlpPolicy", TableEnv(), n_steps=32, batch_size=32, n_epochs=1, seed=0,
+                device="cpu")
+    model.learn(32)
+    path = tmp_path / "table.zip"
+    model.save(path)
+    out = tmp_path / "run"
+    argv = ["distill", "--env", "AnyEnvTest/Table-v0", "--expert", str(path), "--out", str(out)]
+    assert main([*argv, *SMALL]) == 0
+    assert DecisionTree.load(out / "best_tree.json").n_features == 4  # trained on flat rows
+    capsys.readouterr()
+    assert main(["evaluate", str(path), "--env", "AnyEnvTest/Table-v0", "--episodes", "2"]) == 0
+    assert "table.zip" in capsys.readouterr().out

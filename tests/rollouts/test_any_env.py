@@ -83,3 +83,14 @@ def test_the_highway_family_shares_one_observation_and_action_space() -> None:
     layout = info.layout
     assert layout.index("ego.y") == 2 and layout.index("vehicle[2].vx") == 13
     assert layout.indices(group="vehicle").tolist() == list(range(5, 25))
+
+
+def test_a_scenario_set_factory_pickles_for_the_process_backends() -> None:
+    import pickle
+
+    factory = ScenarioSetFactory([("CartPole-v1", {"max_episode_steps": 30})])
+    copy = pickle.loads(pickle.dumps(factory))
+    assert copy.describe() == factory.describe()
+    env = copy("CartPole-v1", 0)
+    assert env.spec.max_episode_steps == 30
+    env.close()
