@@ -14,7 +14,10 @@ leaf that breaks none need not, so the repair edits exactly the violating leaves
    this part forbids), the one **closest to the leaf's current action** in (linear, angular)
    speed fractions — Euclidean distance, ties to the smaller change of angular speed, then to
    the lower id. So a forbidden ``fwd`` (1, 0) becomes ``stop`` (0, 0) under "never forward",
-   a forbidden ``stop`` becomes ``slow`` (0.4, 0) under "never stop". For ``same_as_previous`` the
+   a forbidden ``stop`` becomes ``slow`` (0.4, 0) under "never stop". Only actions of the
+   action set the tree runs in are candidates (:func:`assignable_actions`: the ids both the
+   tree and the compiled spec's action table define), so a 6-action tree gets ids 0-5 only
+   (there a forbidden ``stop`` becomes ``fwd``, its nearest move). For ``same_as_previous`` the
    part is split on ``prev_action`` into one leaf per value ``v``, each given action ``v``.
 3. **Re-verify**, and repeat on what is left (a leaf meeting several boxes of an
    ``occupied = "any"`` region is cut one box per round), until every property holds.
@@ -59,6 +62,7 @@ __all__ = [
     "RepairResult",
     "VerifiedRepairDetector",
     "VerifiedRepairModifier",
+    "assignable_actions",
     "closest_action",
     "repair_tree",
 ]
@@ -99,6 +103,31 @@ def closest_action(current: int, allowed: NDArray[np.bool_], table: ActionTable)
     dang = np.abs(fr[ids, 1] - cur[1])
     order = np.lexsort((ids, np.round(dang, 12), np.round(d, 12)))
     return int(ids[order[0]])
+
+
+def assignable_actions(tree: Any, compiled: CompiledSpec) -> NDArray[np.bool_]:
+    """Mask over ``tree``'s action ids of those the repair may assign: the ids both the tree
+    (its ``n_actions`` and ``action_names``) and the action table the spec was compiled with
+    (the env's action set: :data:`~msviper_gym.actions.STANDARD_ACTIONS` has ids 0-5,
+    :data:`~msviper_gym.actions.EXPANDED_ACTIONS` 0-14) define. A tree distilled in the
+    6-action env is thus never given one of the reduced-speed ids 6-14, which that env cannot
+    execute, even where one of them would be the closest allowed action.
+
+    Raises
+    ------
+    RepairError
+        The tree and the table share no action id.
+    """
+    n = min(tree.n_actions, len(tree.action_names), compiled.table.n,
+            len(compiled.action_names))
+    if n <= 0:
+        raise RepairError(
+            f"the tree ({tree.n_actions} actions) and the action table {compiled.table.name!r} "
+            f"({compiled.table.n} actions) share no action id"
+        )
+    mask = np.zeros(tree.n_actions, dtype=bool)
+    mask[:n] = True
+    return mask
 
 
 def _cut_threshold(kind: int, value: float, side: str) -> tuple[float, float]:
@@ -162,7 +191,9 @@ def repair_tree(
     Parameters
     ----------
     allowed_actions:
-        Action ids the repair may assign (default: every id the tree and the table share).
+        Action ids the repair may assign (default: every id the tree and the table share,
+        :func:`assignable_actions`; compile the spec with the env's action table, e.g.
+        ``compile_for_tree(tree, spec, actions=STANDARD_ACTIONS)`` for a 6-action tree).
     max_rounds:
         Most verify-and-edit rounds.
 
@@ -175,14 +206,16 @@ def repair_tree(
     table = compiled.table
     dom = compiled.domain
     names = dom.layout.names
-    n_act = min(tree.n_actions, table.n)
-    cand = np.zeros(tree.n_actions, dtype=bool)
-    cand[:n_act] = True
+    cand = assignable_actions(tree, compiled)
     if allowed_actions is not None:
         keep = np.zeros_like(cand)
         for a in allowed_actions:
-            if not 0 <= int(a) < tree.n_actions:
-                raise RepairError(f"allowed action {a} is not an action of the tree")
+            if not 0 <= int(a) < tree.n_actions or not cand[int(a)]:
+                raise RepairError(
+                    f"allowed action {a} is not in the action set the tree runs in; expected "
+                    f"one of the ids {np.flatnonzero(cand).tolist()} "
+                    f"({', '.join(compiled.action_names[i] for i in np.flatnonzero(cand))})"
+                )
             keep[int(a)] = True
         cand &= keep
     mark = tree.mark()

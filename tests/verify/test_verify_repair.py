@@ -10,15 +10,23 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from verify_cases import brute_force_states, random_property, random_tree, spec_text
+from verify_cases import (
+    brute_force_states,
+    random_property,
+    random_tree,
+    small_layout,
+    spec_text,
+)
 
-from msviper_gym.actions import EXPANDED_ACTIONS
+from msviper_gym.actions import EXPANDED_ACTIONS, STANDARD_ACTIONS, ActionTable
 from msviper_gym.fixes import fix_tree
+from msviper_gym.tree import DecisionTree
 from msviper_gym.verify import RepairError, SpecError, parse_spec, verify
 from msviper_gym.verify.compile import compile_spec, region_mask
 from msviper_gym.verify.repair import (
     VerifiedRepairDetector,
     VerifiedRepairModifier,
+    assignable_actions,
     closest_action,
     repair_tree,
 )
@@ -117,3 +125,48 @@ def test_no_findings_change_nothing() -> None:
     notes = VerifiedRepairModifier().modify(copy, Findings("verified-repair"),
                                             DetectionContext.for_tree(tree))
     assert notes["n_plus"] == 0 and copy.n_plus() == 0 and copy.n_nodes == tree.n_nodes
+
+
+def _stop_everywhere(action_names: tuple[str, ...]) -> DecisionTree:
+    layout = small_layout()
+    return DecisionTree(
+        feature=np.array([-1]), threshold=np.array([0.0]), left=np.array([-1]),
+        right=np.array([-1]), action=np.array([3]), n_features=len(layout),
+        feature_names=layout.names, action_names=action_names, layout=layout.to_list(),
+    )
+
+
+NEVER_STOP = spec_text("[[property]]\nname = 'no-stop'\nnever = ['stop']\n")
+
+
+@pytest.mark.parametrize(("names", "table", "expected"), [
+    (EXPANDED_ACTIONS.names, EXPANDED_ACTIONS, "slow"),  # 15-action tree in the 15-action env
+    (EXPANDED_ACTIONS.names, STANDARD_ACTIONS, "fwd"),   # 15-action tree run in the 6-action env
+    (STANDARD_ACTIONS.names, EXPANDED_ACTIONS, "fwd"),   # 6-action tree, spec on the big table
+    (STANDARD_ACTIONS.names, STANDARD_ACTIONS, "fwd"),   # 6-action tree in its own env
+])
+def test_the_repair_assigns_only_actions_of_the_trees_action_set(
+    names: tuple[str, ...], table: ActionTable, expected: str
+) -> None:
+    # "never stop" on a tree that always stops: in the 15-action set the nearest move is slow
+    # (id 6); where the tree or the env has only the 6 standard actions it must be one of 0-5
+    tree = _stop_everywhere(names)
+    compiled = compile_spec(parse_spec(NEVER_STOP), tree.layout, table, tree.action_names)
+    n = min(len(names), table.n)
+    assert assignable_actions(tree, compiled).tolist() == [i < n for i in range(len(names))]
+    fixed = tree.copy()
+    res = repair_tree(fixed, compiled)
+    assert res.after.all_hold and verify(fixed, compiled).all_hold
+    assert set(fixed.action[fixed.is_leaf].tolist()) == {names.index(expected)}
+    assert all(e["new_action"] < n for e in res.edits)
+
+
+def test_allowed_actions_outside_the_action_set_are_refused() -> None:
+    tree = _stop_everywhere(EXPANDED_ACTIONS.names)
+    compiled = compile_spec(parse_spec(NEVER_STOP), tree.layout, STANDARD_ACTIONS,
+                            tree.action_names)
+    with pytest.raises(RepairError, match=r"not in the action set.*ids \[0, 1, 2, 3, 4, 5\]"):
+        repair_tree(tree.copy(), compiled, allowed_actions=[6])
+    fixed = tree.copy()
+    repair_tree(fixed, compiled, allowed_actions=[1, 5])  # the spins only
+    assert set(fixed.action[fixed.is_leaf].tolist()) <= {1, 5}
