@@ -182,7 +182,7 @@ def test_pooled_metrics_are_ratios_of_episode_sums() -> None:
     assert pooled_value(rows, "reversal_oscillating_episode_rate") == 0.75
     assert pooled_value(rows, "mean_abs_delta_omega") == pytest.approx(0.5)
     assert pooled_value([{"length": 3, "stalled": None}], "stall_rate") is None
-    with pytest.raises(ValueError, match="Did you mean .freezing_rate."):
+    with pytest.raises(ValueError, match="Did you mean 'freezing_rate'"):
         pooled_value(rows, "freezing_rat")
 
 
@@ -203,6 +203,14 @@ def test_paired_bootstrap_is_seeded_and_brackets_the_pooled_values() -> None:
     assert b["M1"]["hi"] < b["M1"]["value"] + 0.15 and b["n_episodes"] == 150
     never = paired_bootstrap([_rows([0, 0])], [_rows([0, 0])], "freezing_rate", n_resamples=50)
     assert never["M1"]["value"] == 0.0 and never["cut"]["value"] is None  # M1 = 0: undefined
+    # episode rates also get the exact binomial interval, informative at 0 events
+    assert never["M2"]["exact"]["k"] == 0 and never["M2"]["exact"]["hi"] > 0.5
+    none = paired_bootstrap([_rows([0] * 600)], [_rows([0] * 600)], "freezing_rate",
+                            n_resamples=10)
+    assert none["M2"]["exact"]["hi"] == pytest.approx(1 - 0.025 ** (1 / 600))  # ~0.6%
+    assert b["M1"]["exact"]["n"] == 150
+    steps = paired_bootstrap(before, after, "reversal_oscillation_rate", n_resamples=10)
+    assert steps["M1"]["exact"] is None  # a share of timesteps is no binomial count
     with pytest.raises(ValueError, match="episodes before"):
         paired_bootstrap([_rows([0, 1])], [_rows([0])], "freezing_rate")
 

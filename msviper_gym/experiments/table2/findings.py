@@ -133,7 +133,15 @@ def findings(result: Table2Result) -> list[str]:
             f"the aim (cut ≥ 90%, success down ≤ {100 * drop:.0f} points) is met in "
             f"{len(met)} of {n} seeds."
         )
-        worse = [s for s in fixed if seeds[s]["candidates"][seeds[s]["chosen"]]["target"]
+        zero = [s for s in fixed
+                if not seeds[s]["detection_baseline"]["fix_scenario"][seeds[s]["target_metric"]]]
+        if zero:
+            out.append(f"`{row_name}`: in {len(zero)} of {len(fixed)} seeds "
+                       f"({', '.join(map(str, zero))}) the target metric was already 0 on the "
+                       "detection seeds: there was nothing to lower, and the option choice "
+                       "only kept success.")
+        worse = [s for s in fixed if s not in zero
+                 and seeds[s]["candidates"][seeds[s]["chosen"]]["target"]
                  >= seeds[s]["detection_baseline"]["fix_scenario"][seeds[s]["target_metric"]]]
         if worse:
             out.append(f"`{row_name}`: in {len(worse)} of {len(fixed)} seeds "
@@ -328,7 +336,18 @@ def analysis(result: Table2Result) -> list[str]:
                 "rule cannot see that, the reversal rule and |Δω| can.")
             n1 = a["N1"]["mean"]
             if n1 is not None:
-                text += (f" The fix slowed {np.mean(slowed):.0f} leaves on average in trees of "
-                         f"{n1:.0f} nodes (paper: N+ {paper['N+']} of {paper['N1']:,} nodes).")
+                leaves = float(np.mean([e["fix"].get("n_leaves", {}).get("before", (e["fix"]["N1"]
+                                                                                   + 1) // 2)
+                                        for e in entries]))
+                share = float(np.mean(slowed)) / leaves if leaves else 0.0
+                text += (f" The fix slowed {np.mean(slowed):.0f} leaves on average, "
+                         f"{100 * share:.0f}% of the trees' {leaves:.0f} leaves ("
+                         + ("most of them: the edit slows the tree's turning wherever it turns, "
+                            "not a few nodes" if share > 0.5 else "a minority of them")
+                         + f"; paper: N+ {paper['N+']} of {paper['N1']:,} nodes). By the same "
+                         "reversal rule the expert turns back and forth in "
+                         f"{pct(ex.get('reversal_oscillation_rate'))} of its `{row.scenario}` "
+                         "timesteps: full-speed left-right alternation is how the PPO expert "
+                         "drives, and the trees copy it.")
             out.append(text)
     return out

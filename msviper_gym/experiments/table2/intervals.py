@@ -6,7 +6,9 @@ Every target metric is a ratio of per-episode sums (:func:`metric_parts`): an ep
 the episodes' values. The bootstrap resamples, within each distillation seed, the held-out
 episodes *with the same index before and after the fix* (the two trees met the same seeds, so
 the difference is paired), recomputes the pooled M1, M2 and cut, and takes the 2.5% and 97.5%
-quantiles. It is seeded: the same results give the same intervals.
+quantiles. It is seeded: the same results give the same intervals. For an episode rate M1 and
+M2 also get the exact (Clopper-Pearson) binomial interval over the pooled episodes, which stays
+informative where the bootstrap cannot (no episode with the event: the bootstrap gives [0, 0]).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ __all__ = [
     "BOOTSTRAP_RESAMPLES",
     "BOOTSTRAP_SEED",
     "EPISODE_METRICS",
+    "exact_interval",
     "metric_parts",
     "paired_bootstrap",
     "pooled_value",
@@ -139,6 +142,27 @@ def paired_bootstrap(
         lo, hi = (np.percentile(rest, [lo_q, hi_q]) if rest.size else (x[0], x[0]))
         return {"value": float(x[0]), "lo": float(lo), "hi": float(hi)}
 
-    return {"M1": summary(m1), "M2": summary(m2), "cut": summary(cut),
-            "n_episodes": int(sum(p[0].shape[0] for p in parts)),
-            "n_resamples": int(n_resamples)}
+    out = {"M1": summary(m1), "M2": summary(m2), "cut": summary(cut),
+           "n_episodes": int(sum(p[0].shape[0] for p in parts)),
+           "n_resamples": int(n_resamples)}
+    for key, col in (("M1", 0), ("M2", 2)):
+        num = np.concatenate([p[col] for p in parts]) if parts else np.zeros(0)
+        den = np.concatenate([p[col + 1] for p in parts]) if parts else np.zeros(0)
+        out[key]["exact"] = exact_interval(num, den, level)
+    return out
+
+
+def exact_interval(num: np.ndarray, den: np.ndarray, level: float = 0.95
+                   ) -> dict[str, Any] | None:
+    """The Clopper-Pearson interval of an episode rate (every episode a 0/1 event, counted
+    once; ``None`` for other measures). Unlike a bootstrap percentile interval it is not
+    degenerate when no episode (or every episode) has the event: 0 of 600 gives [0, 0.6%]."""
+    from scipy import stats
+
+    counted = den > 0
+    if not counted.any() or not np.all(np.isin(num[counted], (0.0, 1.0))) or np.any(
+            den[counted] != 1.0):
+        return None
+    k, n = int(num[counted].sum()), int(counted.sum())
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=level, method="exact")
+    return {"k": k, "n": n, "lo": float(ci.low), "hi": float(ci.high)}

@@ -84,14 +84,17 @@ def _fmt_measure(metric: str, value: Any) -> str:
 
 
 def _ci(d: Mapping[str, Any] | None, metric: str) -> str:
-    """``value [lo, hi]`` of a pooled or t-interval summary."""
+    """``value [lo, hi]`` of a pooled or t-interval summary (the exact binomial interval where
+    the summary has one)."""
     if not d:
         return "n/a"
     value = d.get("value", d.get("mean"))
     if value is None:
         return "n/a"
-    if metric == "int":
-        return f"{value:.0f} [{d['lo']:.0f}, {d['hi']:.0f}]"
+    if d.get("exact"):
+        d = {**d, "lo": d["exact"]["lo"], "hi": d["exact"]["hi"]}
+    if metric == "int":  # a count: the interval clipped at 0
+        return f"{value:.0f} [{max(d['lo'], 0.0):.0f}, {d['hi']:.0f}]"
     f = (lambda v: fmt(v, digits=3)) if metric == "mean_abs_delta_omega" else pct
     return f"{f(value)} [{f(d['lo'])}, {f(d['hi'])}]"
 
@@ -252,9 +255,14 @@ def readme_text(result: Table2Result, expert_path: Path, fingerprint: str | None
     lines += [
         "",
         f"M1, M2, cut and success: pooled over the {_pooled_n(result)} held-out episodes of all "
-        "seeds (before and after on the same reset seeds), with a 95% paired bootstrap interval "
-        "(episodes resampled within each seed, 2,000 resamples, seeded). N1, N+: mean over "
-        "seeds with a Student-t 95% interval (2 degrees of freedom with 3 seeds: wide). e_O, "
+        "seeds (before and after on the same reset seeds). Intervals are 95%: for an episode "
+        "rate's M1 and M2 (and success) the exact Clopper-Pearson binomial interval; for a "
+        "share of timesteps, the mean |Δω| and every cut a paired bootstrap (episodes "
+        "resampled within each seed, 2,000 resamples, seeded; a cut's bootstrap interval is "
+        "degenerate, [100%, 100%], when no episode has the event after the fix, so read it "
+        "with M2's exact interval). N1, N+: mean over "
+        f"seeds with a Student-t 95% interval ({len(c.seeds) - 1} degree"
+        f"{'s' if len(c.seeds) != 2 else ''} of freedom: wide; clipped at 0). e_O, "
         "e_R: mean over seeds of each tree's own (|M2 − M1| / M1) / N+ and "
         "(|M2 − M1| / M1) / (N+ / N1); they use |M2 − M1|, so they are positive also where a "
         "metric rose (cut < 0). cut = (M1 − M2) / M1. N+ counts changed and added nodes (a leaf "
@@ -413,7 +421,10 @@ def readme_text(result: Table2Result, expert_path: Path, fingerprint: str | None
               "(path)))`; `gunzip` gives a file for `DecisionTree.load` and `msviper fix`).",
               "- `trees/<row>-seed<s>-fixed.dot.gz`: the fixed tree in Graphviz DOT with the "
               "changed and added nodes drawn with a thick red border "
-              "(`zcat file.dot.gz | dot -Tsvg > tree.svg`).", ""]
+              "(`zcat file.dot.gz | dot -Tsvg > tree.svg`).",
+              "- `python -m msviper_gym.experiments.table2 --rewrite-report DIR` rebuilds the "
+              "summaries, intervals and this README from `results.json` alone (no episode is "
+              "run).", ""]
     lines += ["Seeds: detection episodes of distillation seed s are reset with "
               f"{TABLE2_DETECTION.start} + {TABLE2_STRIDE}·s + k, held-out ones with "
               f"{TABLE2_HELDOUT.start} + {TABLE2_STRIDE}·s + k; both are checked disjoint from every "
