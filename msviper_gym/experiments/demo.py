@@ -18,8 +18,14 @@ The pipeline
     load expert          the expert .zip (default: the shipped Indoor expert), its manifest
     distil SSVIPER       VIPER (DAgger) on the final curriculum stage only, the whole budget
     distil MSVIPER       DAgger on every curriculum stage in order (Algorithm 1), linear w_e
-    detect and fix       the freezing detector and modifier on the MSVIPER tree, measured
-                         before/after in the ``blockade`` stage, drawn on the same seed
+    detect and fix       the freezing detector on the MSVIPER tree; the tree is measured on
+                         detection episodes of ``blockade`` first, and the fix is applied only
+                         when it froze there (or with ``--fix-always``), then measured
+                         before/after on held-out episodes, drawn on the same seed
+    verify and repair    ``specs/indoor-safety.toml`` on the MSVIPER tree: the first property
+                         (in file order) that it violates is shown with a witness, repaired by
+                         the ``verified-repair`` modifier, verified again, and both trees are
+                         measured on the held-out test episodes of the final stage
     evaluate             every policy in run.policies on held-out seeds, every test stage
     render trajectories  every policy in run.policies on the same test seed, final stage
     write report         README.md, metrics.json, episodes.json, plots/, trajectories/, trees/
@@ -37,8 +43,18 @@ Seeds (all from ``--seed``, all written to the report)
   ``test_seed = 3 * 2**29 + 1000 * seed`` (:func:`msviper_gym.seeds.test_seeds`): between the
   two ranges above, so no test episode is one the trees were trained or selected on. The run
   checks this against the seeds the distillers actually used and stops if any is shared.
-* The fix step detects on seed ``test_seed + 500`` and measures on the next ``n_fix_episodes``
-  (:func:`msviper_gym.seeds.fix_seeds`).
+* The fix step measures the tree on ``n_fix_detection_episodes`` detection episodes from seed
+  ``test_seed + 500`` and before/after on the next ``n_fix_episodes``
+  (:func:`msviper_gym.seeds.fix_seeds`). The verify-and-repair step measures on the test
+  episodes of the final stage (the seeds of the results table).
+
+The env
+-------
+Every step runs in the expert's env: ``env_id`` with the ``env_kwargs`` of the expert's
+``manifest.json`` (e.g. ``action_set="standard"`` for ``experts/indoor-standard``), as Table I
+does, so a tree distilled from the 6-action expert is distilled, fixed, repaired and tested in
+the 6-action env. A modifier may then assign only those 6 actions: the fix options are chosen
+from that env's action table (:func:`fix_options`), and the repair may assign only its ids.
 * The trajectory images show test episode 0 of the final stage (seed ``test_seed``) for every
   policy: the same world, the same start.
 
@@ -75,6 +91,9 @@ __all__ = [
     "DemoRun",
     "PolicyEntry",
     "Step",
+    "first_violated",
+    "fix_options",
+    "manifest_env_kwargs",
     "prepare",
     "run_demo",
 ]
@@ -103,6 +122,7 @@ QUICK_BUDGET: dict[str, Any] = {
     "n_eval_episodes": 2,
     "n_test_episodes": 2,
     "n_fix_episodes": 2,
+    "n_fix_detection_episodes": 2,
     "trajectory_length": 60,
     "max_steps": 60,
     "render_size": 240,
@@ -112,17 +132,56 @@ QUICK_BUDGET: dict[str, Any] = {
 TEST_SEED_BASE = seed_ranges.TEST.start
 TEST_STAGES = ("all", "final")
 
-#: The freezing fix of the demo (detector and modifier options). Table II (reports/table2)
-#: found that our trees freeze by dithering between left and right turns on the spot rather
-#: than by stopping, so every zero-linear action counts as stopping, a cell counts as moving only
-#: when its box forbids a constant history (``rule="forced"``), and the replacement turns also
-#: move forward (slow+right 11, slow+left 12) — a pure rotation cannot break a rotation dither.
+#: The freezing fix of the demo in the expanded (15-action) env: what :func:`fix_options`
+#: returns for :data:`~msviper_gym.actions.EXPANDED_ACTIONS`.
 FIX_OPTIONS: dict[str, Any] = {
     "stop_actions": [1, 3, 5, 7, 8],
     "rule": "forced",
     "right_action": 11,
     "left_action": 12,
 }
+
+#: The property file the verify-and-repair step checks (``None``: no such step).
+DEFAULT_SPEC = "specs/indoor-safety.toml"
+
+
+def fix_options(table: Any) -> tuple[dict[str, Any], str]:
+    """The freezing fix's detector and modifier options for the env's action ``table``, and
+    why, in one sentence for the report.
+
+    The rule: Table II (reports/table2) found that our trees freeze by dithering between left
+    and right turns on the spot rather than by stopping, so where the table has **turns that
+    also drive forward at reduced speed** (linear fraction strictly between 0 and 1, full
+    angular speed, one to each side), every zero-linear action counts as stopping, a cell counts
+    as moving only when its box forbids a constant history (``rule="forced"``), and those slow
+    turns replace the flagged leaves (a pure rotation cannot break a rotation dither). In the
+    expanded table that is stop actions 1, 3, 5, 7, 8 and turns 11, 12 (:data:`FIX_OPTIONS`).
+    A table without such turns (the 6-action standard set) gets the **paper's default rule**
+    (no options): the stop action alone, rule ``"paper"``, the fastest pure rotations.
+    """
+    fr = table.fractions
+    lin, ang = fr[:, 0], fr[:, 1]
+    slow = (lin > 0) & (lin < 1) & (abs(ang) == 1)
+    right = [a for a in range(table.n) if slow[a] and ang[a] < 0]
+    left = [a for a in range(table.n) if slow[a] and ang[a] > 0]
+    if right and left:
+        opts = {
+            "stop_actions": [a for a in range(table.n) if lin[a] == 0],
+            "rule": "forced",
+            "right_action": right[0],
+            "left_action": left[0],
+        }
+        return opts, (
+            f"the {table.name!r} action set has turns that also drive forward, so every "
+            f"zero-linear action ({opts['stop_actions']}) counts as stopping, rule 'forced', "
+            f"and flagged leaves get {table.names[right[0]]} ({right[0]}) or "
+            f"{table.names[left[0]]} ({left[0]}): our trees freeze by dithering on the spot "
+            "(Table II), which a pure rotation cannot break"
+        )
+    return {}, (
+        f"the {table.name!r} action set has no turn that also drives forward, so the paper's "
+        "default rule: the stop action alone, rule 'paper', the fastest pure rotations"
+    )
 
 
 class DemoError(RunSpecError):
@@ -131,6 +190,10 @@ class DemoError(RunSpecError):
 
 def _int_or_none(text: str) -> int | None:
     return None if text.strip().lower() == "none" else positive_int(text)
+
+
+def _text_or_none(text: str) -> str | None:
+    return None if text.strip().lower() == "none" else text
 
 
 def _one_seed(text: str) -> tuple[int, ...]:
@@ -202,6 +265,17 @@ class DemoConfig(EpisodeCaps):
     n_fix_episodes: int = setting(
         100, "held-out episodes before and after the fix (default 100)",
         check="positive_int", parse=positive_int, metavar="F")
+    n_fix_detection_episodes: int = setting(
+        20, "detection episodes on which the tree's freezing is measured before any fix "
+        "(default 20)", check="positive_int", parse=positive_int, flag="--fix-detection-episodes",
+        metavar="D")
+    fix_always: bool = setting(
+        False, "apply the freezing fix even when the tree froze in no detection episode",
+        check="bool")
+    spec: str | None = setting(
+        DEFAULT_SPEC, f"property file verified and repaired on the MSVIPER tree (default "
+        f"{DEFAULT_SPEC}; none: no such step)", check="text_or_none", parse=_text_or_none,
+        metavar="FILE")
     quick: bool = setting(False, "a tiny budget (seconds): checks the pipeline", check="bool")
 
     @classmethod
@@ -240,9 +314,27 @@ class DemoConfig(EpisodeCaps):
             )
         try:
             test_seeds(self.seed, self.n_test_episodes)
-            fix_seeds(self.seed, self.n_fix_episodes)
+            fix_seeds(self.seed, self.n_fix_detection_episodes + self.n_fix_episodes - 1)
         except SeedRangeError as exc:
-            raise DemoError(str(exc)) from None
+            raise DemoError(
+                f"{exc} (n_fix_detection_episodes + n_fix_episodes - 1 = "
+                f"{self.n_fix_detection_episodes + self.n_fix_episodes - 1})"
+            ) from None
+        if self.spec is not None and spec_path(self.spec) is None:
+            raise DemoError(
+                f"spec file {self.spec!r} not found (expected a TOML property file such as "
+                f"{DEFAULT_SPEC}, or none)"
+            )
+
+
+def spec_path(spec: str) -> Path | None:
+    """The property file ``spec``: as given, else relative to the project folder (where the
+    shipped ``specs/`` live); ``None`` when neither exists."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    root = Path(__file__).resolve().parents[2] / spec
+    return root if not path.is_absolute() and root.is_file() else None
 
 
 # ---------------------------------------------------------------------------- run state
@@ -274,7 +366,12 @@ class DemoRun:
     policies: dict[str, PolicyEntry] = field(default_factory=dict)
     evaluations: dict[str, dict[str, Any]] = field(default_factory=dict)
     trajectories: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    make_env: Any = None
+    actions: Any = None
     fix: Any = None
+    fix_plan: dict[str, Any] = field(default_factory=dict)
+    verification: dict[str, Any] = field(default_factory=dict)
     fix_trajectories: dict[str, Any] = field(default_factory=dict)
     seeds: dict[str, Any] = field(default_factory=dict)
     files: dict[str, str] = field(default_factory=dict)
@@ -320,19 +417,45 @@ def load_expert(run: DemoRun) -> None:
             manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
             manifest = {"error": f"unreadable manifest: {exc}"}
+    run.env_kwargs = manifest_env_kwargs(manifest, manifest_path)
+    run.make_env = _env_factory(run.config.env_id, run.env_kwargs)
+    from msviper_gym.rollouts import probe_env
+
+    run.actions = probe_env(run.make_env, run.scenarios[-1], seed=0).action_table
     run.expert_info = {
         "path": str(run.expert_path),
         "sha256": digest,
         "fingerprint": run.expert.fingerprint(),
         "manifest": manifest,
+        "env_kwargs": run.env_kwargs,
     }
     run.policies["expert"] = PolicyEntry(
         "expert", LABELS["expert"], run.expert, source=f"{run.expert_path.name} ({run.expert.name})"
     )
     run.log(
-        f"expert: {run.expert_path} ({run.expert.fingerprint()}); "
-        f"stages: {' → '.join(run.scenarios)}"
+        f"expert: {run.expert_path} ({run.expert.fingerprint()}); env kwargs "
+        f"{run.env_kwargs or '{}'}; stages: {' → '.join(run.scenarios)}"
     )
+
+
+def manifest_env_kwargs(manifest: Any, path: Path) -> dict[str, Any]:
+    """The ``env_kwargs`` of an expert's manifest (``{}`` without a manifest or the key): the
+    env the expert was trained in, e.g. ``{"action_set": "standard"}``."""
+    if not isinstance(manifest, dict) or ("error" in manifest and len(manifest) == 1):
+        return {}
+    kwargs = manifest.get("env_kwargs") or {}
+    if not isinstance(kwargs, dict):
+        raise DemoError(f"{path}: env_kwargs must be a mapping (a JSON object), got {kwargs!r}")
+    return dict(kwargs)
+
+
+def _env_factory(env_id: str, env_kwargs: dict[str, Any]) -> Any:
+    """``env_id`` itself without kwargs (so the runs stay as they were), else a factory."""
+    if not env_kwargs:
+        return env_id
+    from msviper_gym.rollouts import GymEnvFactory
+
+    return GymEnvFactory(env_id, **env_kwargs)
 
 
 def _distil(run: DemoRun, preset: str) -> None:
@@ -356,7 +479,10 @@ def _distil(run: DemoRun, preset: str) -> None:
         verbose=1 if run.verbose else 0,
         **overrides,
     )
-    distiller.fit(run.expert, env_id=c.env_id)
+    if run.env_kwargs:
+        distiller.fit(run.expert, run.make_env)
+    else:
+        distiller.fit(run.expert, env_id=c.env_id)
     best = distiller.history_[distiller.best_index_]
     run.distillers[preset] = distiller
     run.policies[preset] = PolicyEntry(
@@ -390,11 +516,21 @@ def distil_msviper(run: DemoRun) -> None:
 
 
 def detect_and_fix(run: DemoRun) -> None:
-    """Find the MSVIPER tree's freezing leaves (Algorithm 2, from boxes and the feature layout),
-    turn them (Algorithm 3, with :data:`FIX_OPTIONS`), measure freezing, success and collision
-    before and after on held-out episodes of ``fix_scenario``, and draw one episode of each tree
-    there: the first held-out episode in which the original tree froze, if any did."""
-    from msviper_gym.fixes import fix_tree
+    """Find the MSVIPER tree's freezing leaves (Algorithm 2, from boxes and the feature layout,
+    options from :func:`fix_options`), measure the tree on ``n_fix_detection_episodes``
+    detection episodes of ``fix_scenario``, and fix only what is there to fix.
+
+    The behaviour when the tree froze in none of them (0% by the paper's count and 0% stalled,
+    i.e. no translation for :data:`~msviper_gym.metrics.STALL_SECONDS` s): the fix is **not
+    applied** and the report says so, beside the detector's findings. The leaves the detector
+    flags are then leaves the tree does not reach while freezing, and turning them costs success
+    for nothing (the earlier demo: 21 leaves edited, freezing 0% → 0%, success 96% → 90%). With
+    ``fix_always`` the fix is applied anyway. When applied, the leaves are turned (Algorithm 3)
+    and freezing, stalling, success and collision are measured before and after on the next
+    ``n_fix_episodes`` held-out episodes, and one episode of each tree is drawn: the first
+    held-out episode in which the original tree froze, if any did."""
+    from msviper_gym.evaluation import evaluate
+    from msviper_gym.fixes import detect_tree, fix_tree
     from msviper_gym.policy import TreePolicy
     from msviper_gym.report import record_trajectory
 
@@ -402,21 +538,49 @@ def detect_and_fix(run: DemoRun) -> None:
     if c.fix_scenario is None:
         return
     base = run.policies["msviper"]
-    start = fix_seeds(c.seed, c.n_fix_episodes).start
+    n_det = c.n_fix_detection_episodes
+    block = fix_seeds(c.seed, n_det + c.n_fix_episodes - 1)
+    start, eval_start = block.start, block.start + n_det
+    options, why = fix_options(run.actions)
+    findings = detect_tree(base.tree, "freezing", options=_detector_options(options),
+                           actions=run.actions)
+    detection = evaluate(base.tree, run.make_env, c.fix_scenario, n_det, start,
+                         max_steps=c.max_steps).summary
+    froze = any((detection.get(k) or 0) > 0 for k in ("freezing_rate", "stall_rate"))
+    apply = froze or c.fix_always
+    run.fix_plan = {
+        "options": options,
+        "why": why,
+        "findings": len(findings.items),
+        "detection_seeds": [start, start + n_det - 1],
+        "detection": {k: detection.get(k) for k in
+                      ("freezing_rate", "stall_rate", "success_rate", "collision_rate")},
+        "froze": froze,
+        "applied": apply,
+    }
+    run.seeds["fix_detection_seeds"] = [start, start + n_det - 1]
+    run.log(
+        f"freezing detector: {len(findings.items)} leaves flagged; on {n_det} detection "
+        f"episodes of {c.fix_scenario} the tree froze in {_pct(detection.get('freezing_rate'))} "
+        f"(paper's count), stalled in {_pct(detection.get('stall_rate'))}"
+        + ("" if apply else "; nothing to fix, the fix is not applied")
+    )
+    if not apply:
+        return
     report = fix_tree(
         base.tree,
         "freezing",
-        make_env=c.env_id,
+        make_env=run.make_env,
         scenario=c.fix_scenario,
-        n_episodes=1,  # the freezing detector reads the tree alone; no detection episodes run
+        n_episodes=n_det,
         seed=start,
         eval_episodes=c.n_fix_episodes,
-        eval_seed=start + 1,
-        options=FIX_OPTIONS,
+        eval_seed=eval_start,
+        options=options,
     )
     run.fix = report
     mod = report.modification
-    run.seeds["fix_seeds"] = [start + 1, start + c.n_fix_episodes]
+    run.seeds["fix_seeds"] = [eval_start, eval_start + c.n_fix_episodes - 1]
     if mod.n_plus:
         run.policies["msviper_fixed"] = PolicyEntry(
             "msviper_fixed",
@@ -429,16 +593,14 @@ def detect_and_fix(run: DemoRun) -> None:
     # report keeps the rows of its before-run (episodes at the env's step cap); with another
     # cap (max_steps) the episodes are run once more at that cap
     if c.max_steps is None and report.before_run is not None:
-        seed = report.before_run.first("freezing", default=start + 1)
+        seed = report.before_run.first("freezing", default=eval_start)
     else:
-        from msviper_gym.evaluation import evaluate
-
         episodes = evaluate(
-            base.tree, c.env_id, c.fix_scenario, c.n_fix_episodes, start + 1,
+            base.tree, run.make_env, c.fix_scenario, c.n_fix_episodes, eval_start,
             max_steps=c.max_steps,
         ).episodes
         frozen = [e["seed"] for e in episodes if e["freezing"]]
-        seed = frozen[0] if frozen else start + 1
+        seed = frozen[0] if frozen else eval_start
     run.seeds["fix_trajectory_seed"] = seed
     policies = {"before": base.policy}
     if mod.n_plus:
@@ -452,6 +614,7 @@ def detect_and_fix(run: DemoRun) -> None:
             name=f"MSVIPER {key} the fix",
             max_steps=c.max_steps,
             render_size=c.render_size,
+            env_kwargs=run.env_kwargs or None,
         )
     before, after = report.before or {}, report.after or {}
     run.log(
@@ -459,6 +622,83 @@ def detect_and_fix(run: DemoRun) -> None:
         f"{mod.n_plus} of {mod.n1}; freezing {_pct(before.get('freezing_rate'))} → "
         f"{_pct(after.get('freezing_rate'))}, success {_pct(before.get('success_rate'))} → "
         f"{_pct(after.get('success_rate'))}"
+    )
+
+
+def _detector_options(options: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in options.items() if k in ("stop_actions", "rule")}
+
+
+def first_violated(result: Any) -> Any:
+    """The property the demo repairs: the first of the spec, in file order, that the tree
+    violates (``None`` when every property holds or none is decided as violated)."""
+    from msviper_gym.verify import VIOLATED
+
+    return next((r for r in result if r.status == VIOLATED), None)
+
+
+def verify_and_repair(run: DemoRun) -> None:
+    """Verify :attr:`DemoConfig.spec` on the MSVIPER tree, take the first violated property
+    (:func:`first_violated`), draw its first witness, repair it with the ``verified-repair``
+    modifier through :func:`~msviper_gym.fixes.fix_tree` (that property alone; the repair may
+    assign only the env's action ids), verify every property again, and measure both trees on
+    the held-out test episodes of the final stage (the results table's seeds, so "before" is
+    the MSVIPER row). A spec that does not fit the tree (another layout) is noted and skipped.
+    """
+    from dataclasses import replace
+
+    from msviper_gym.evaluation import evaluate
+    from msviper_gym.fixes import fix_tree
+    from msviper_gym.verify import SpecError, compile_for_tree, load_spec, verify
+    from msviper_gym.verify.pictures import draw_witness
+
+    c = run.config
+    if c.spec is None:
+        return
+    path = spec_path(c.spec)
+    tree = run.policies["msviper"].tree
+    spec = load_spec(path)
+    v: dict[str, Any] = {"spec": c.spec}
+    run.verification = v
+    try:
+        compiled = compile_for_tree(tree, spec, actions=run.actions)
+    except SpecError as exc:
+        v["skipped"] = f"the spec does not fit the tree: {exc}"
+        run.log(f"verify: {v['skipped']}")
+        return
+    before = verify(tree, compiled)
+    v["before"] = before
+    chosen = first_violated(before)
+    if chosen is None:
+        v["note"] = "every property holds (or none is decided as violated): nothing to repair"
+        run.log(f"verify: {before.counts()}; nothing to repair")
+        return
+    prop = next(p for p in spec.properties if p.name == chosen.name)
+    v["property"] = prop
+    v["result_before"] = chosen
+    witness = chosen.violations[0]
+    v["witness"] = witness
+    (run.out / "verify").mkdir(parents=True, exist_ok=True)
+    v["witness_picture"] = draw_witness(witness, compiled, run.out / "verify" / "witness.png")
+    one = compile_for_tree(tree, replace(spec, properties=(prop,)), actions=run.actions)
+    report = fix_tree(tree, "verified-repair", actions=run.actions,
+                      options={"spec": one, "allowed_actions": list(range(run.actions.n))})
+    v["report"] = report
+    after = verify(report.tree, compiled)
+    v["after"] = after
+    if not after[chosen.name].holds:  # the repair proves it; a guard against a silent failure
+        raise DemoError(f"property {chosen.name!r} does not hold after the repair")
+    runs = {}
+    for key, t in (("before", tree), ("after", report.tree)):
+        runs[key] = evaluate(t, run.make_env, run.final_stage, c.n_test_episodes, c.test_seed,
+                             max_steps=c.max_steps).summary
+    v["measured"] = runs
+    run.log(
+        f"verify {chosen.name}: violated by {len(chosen.violating)} leaves; repaired with N+ "
+        f"{report.modification.n_plus} of {report.modification.n1}; holds after; on "
+        f"{run.final_stage} success {_pct(runs['before']['success_rate'])} → "
+        f"{_pct(runs['after']['success_rate'])}, collision "
+        f"{_pct(runs['before']['collision_rate'])} → {_pct(runs['after']['collision_rate'])}"
     )
 
 
@@ -491,7 +731,7 @@ def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _:
             for stage in run.test_stages:
                 run.evaluations[name][stage] = evaluate(
                     entry.policy,
-                    c.env_id,
+                    run.make_env,
                     stage,
                     c.n_test_episodes,
                     c.test_seed,
@@ -522,6 +762,7 @@ def record_trajectories(run: DemoRun, advance: Callable[[float], None] = lambda 
             name=entry.label,
             max_steps=c.max_steps,
             render_size=c.render_size,
+            env_kwargs=run.env_kwargs or None,
         )
         advance(1.0 / len(run.policies))
 
@@ -560,7 +801,9 @@ PIPELINE: tuple[Step, ...] = (
     Step("load expert", load_expert, lambda c, n: 50.0),
     Step("distil SSVIPER", distil_ssviper, _distil_cost(final_only=True)),
     Step("distil MSVIPER", distil_msviper, _distil_cost(final_only=False)),
-    Step("detect and fix", detect_and_fix, lambda c, n: 2.0 * c.n_fix_episodes),
+    Step("detect and fix", detect_and_fix,
+         lambda c, n: c.n_fix_detection_episodes + 2.0 * c.n_fix_episodes),
+    Step("verify and repair", verify_and_repair, lambda c, n: 2.0 * c.n_test_episodes),
     Step("evaluate", evaluate_policies, _evaluate_cost, reports_progress=True),
     Step("render trajectories", record_trajectories, lambda c, n: 10.0, reports_progress=True),
     Step("write report", write_report, lambda c, n: 40.0),

@@ -132,6 +132,18 @@ def write_report(run: DemoRun) -> None:
                 ),
                 out,
             )
+    # the verification: the witness, the repaired tree, both verifications
+    v = run.verification
+    if v.get("report") is not None:
+        files["verify witness"] = _rel(v["witness_picture"], out)
+        for kind, path in report.write_tree_files(
+            v["report"].tree, out / "verify", "msviper_repaired"
+        ).items():
+            files[f"verify tree {kind}"] = _rel(path, out)
+        files["verify results"] = _rel(
+            report.write_json(out / "verify" / "verification.json", verification_document(run)),
+            out,
+        )
     # every test episode, then every metric
     files["episodes"] = _rel(
         report.write_json(
@@ -237,6 +249,9 @@ def metrics_document(run: DemoRun) -> dict[str, Any]:
         "policies": policies,
         "distillation": distillation,
         "trajectories": {k: t.summary() for k, t in run.trajectories.items()},
+        "env_kwargs": run.env_kwargs,
+        "fix_plan": run.fix_plan,
+        "verification": verification_document(run) if run.verification else None,
         "files": run.files,
         "step_times": run.step_times,
         "wall_time": run.wall_time,
@@ -244,6 +259,26 @@ def metrics_document(run: DemoRun) -> dict[str, Any]:
         "platform": platform.platform(),
         "created": datetime.now().isoformat(timespec="seconds"),
     }
+
+
+def verification_document(run: DemoRun) -> dict[str, Any]:
+    """The verify-and-repair step as JSON: the chosen property, both verifications of the
+    whole spec, the repair's notes and N+, the measured before/after."""
+    v = run.verification
+    out: dict[str, Any] = {"spec": v.get("spec"), "skipped": v.get("skipped"),
+                           "note": v.get("note")}
+    for key in ("before", "after"):
+        if v.get(key) is not None:
+            out[f"verification_{key}"] = v[key].to_dict(max_violations=3)
+    if v.get("property") is not None:
+        out["property"] = v["property"].name
+        out["witness"] = v["witness"].to_dict(v["before"].compiled.domain)
+    rep = v.get("report")
+    if rep is not None:
+        mod = rep.modification
+        out["repair"] = {"n_plus": mod.n_plus, "n1": mod.n1, "n2": mod.n2, "notes": mod.notes}
+        out["measured"] = v.get("measured")
+    return out
 
 
 def _readme(run: DemoRun) -> str:
@@ -370,8 +405,10 @@ def _readme(run: DemoRun) -> str:
                 )
             stage_rows.append(cells)
         lines.append(markdown_table(["policy", *[f"`{s}`" for s in run.test_stages]], stage_rows))
-    if run.fix is not None:
+    if run.fix_plan:
         lines += _fix_section(run)
+    if run.verification:
+        lines += _verify_section(run)
     if "plot learning curves" in run.files:
         lines += [
             "",
@@ -441,6 +478,9 @@ def _readme(run: DemoRun) -> str:
     settings = [
         ["command", f"`{run.command}`" if run.command else "(library call)"],
         ["env", f"`{c.env_id}`"],
+        ["env kwargs (from the expert's manifest.json)", f"`{run.env_kwargs}`"],
+        ["action set", f"{run.actions.name} ({run.actions.n} actions)" if run.actions
+         is not None else "n/a"],
         ["expert", f"`{run.expert_info.get('path')}`"],
         ["expert sha256", f"`{run.expert_info.get('sha256')}`"],
         ["expert fingerprint", f"`{run.expert_info.get('fingerprint')}`"],
@@ -516,6 +556,8 @@ _FILE_TEXT = {
     "episodes": "every test episode of every policy on every stage (JSON)",
     "metrics": "every setting, seed, history and measure of the run (JSON)",
     "report": "this report",
+    "verify witness": "the witness of the violated property, as the robot sees it (picture)",
+    "verify results": "both verifications, the witness, the repair's edits, the measures (JSON)",
 }
 _TREE_TEXT = {
     "text": "as text (`export_text`)",
@@ -526,27 +568,54 @@ _TREE_TEXT = {
 
 def _fix_section(run: DemoRun) -> list[str]:
     """README lines of the detect-and-fix step."""
+    from msviper_gym.metrics import STALL_SECONDS
     from msviper_gym.report import fmt, markdown_table
 
-    c, fix = run.config, run.fix
-    mod = fix.modification
-    before, after = fix.before or {}, fix.after or {}
+    c, fix, plan = run.config, run.fix, run.fix_plan
+    det = plan["detection"]
+    d0, d1 = plan["detection_seeds"]
     lines = [
         "",
         f"## Detect and fix: freezing in `{c.fix_scenario}`",
         "",
-        f"The freezing detector (Algorithm 2, from the leaves' boxes and the feature layout) found "
-        f"{len(fix.findings.items)} leaves of the MSVIPER tree; the modifier (Algorithm 3) turned "
-        f"them, editing N+ = {mod.n_plus} of N1 = {mod.n1} nodes (N2 = {mod.n2}), without "
-        f"retraining. Options: `{fix.options}` (why: `FIX_OPTIONS` in "
-        "`msviper_gym/experiments/demo.py` and "
-        f"reports/table2). Measured on {c.n_fix_episodes} held-out `{c.fix_scenario}` episodes "
+        f"The freezing detector (Algorithm 2, from the leaves' boxes and the feature layout) "
+        f"flags **{plan['findings']} leaves** of the MSVIPER tree. Options "
+        f"`{plan['options'] or '{}'}`: {plan['why']} (the rule: `fix_options` in "
+        "`msviper_gym/experiments/demo.py`). Measured first on "
+        f"{c.n_fix_detection_episodes} detection episodes of `{c.fix_scenario}` (seeds "
+        f"{d0}–{d1}), the tree froze in **{fmt(det['freezing_rate'], 'percent')}** of them as "
+        "the paper counts freezing (the episode timed out without success or collision) and "
+        f"**{fmt(det['stall_rate'], 'percent')}** stalled (no translation for "
+        f"{STALL_SECONDS:g} s); success {fmt(det['success_rate'], 'percent')}, collision "
+        f"{fmt(det['collision_rate'], 'percent')}.",
+    ]
+    if fix is None:
+        lines += [
+            "",
+            "**Nothing to fix: the fix is not applied.** The tree froze and stalled in no "
+            "detection episode, so the flagged leaves are not where this tree freezes, "
+            "and turning them would only change behaviour elsewhere (an earlier run edited 21 "
+            "such leaves: freezing 0% → 0%, success 96% → 90%). `--fix-always` applies it "
+            "anyway.",
+        ]
+        return lines
+    mod = fix.modification
+    before, after = fix.before or {}, fix.after or {}
+    lines += [
+        "",
+        ("The tree froze or stalled there, so the fix is applied: " if plan["froze"] else
+         "The tree froze in no detection episode; the fix is applied because of "
+         "`--fix-always`: ")
+        + f"the modifier (Algorithm 3) turned the flagged leaves, editing N+ = {mod.n_plus} of "
+        f"N1 = {mod.n1} nodes (N2 = {mod.n2}), without retraining. Measured on "
+        f"{c.n_fix_episodes} held-out `{c.fix_scenario}` episodes "
         f"(seeds {fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
         "",
     ]
     rows = []
     for key, label in (
-        ("freezing_rate", "freezing"),
+        ("freezing_rate", "freezing (paper's count)"),
+        ("stall_rate", f"stalled (no translation for {STALL_SECONDS:g} s)"),
         ("success_rate", "success"),
         ("collision_rate", "collision"),
         ("reward_per_timestep", "reward/ts"),
@@ -585,6 +654,83 @@ def _fix_section(run: DemoRun) -> list[str]:
             f"![before and after the fix]({run.files['fix trajectories compared']})",
         ]
     return lines
+
+
+def _verify_section(run: DemoRun) -> list[str]:
+    """README lines of the verify-and-repair step."""
+    from msviper_gym.report import fmt, markdown_table
+
+    c, v = run.config, run.verification
+    lines = ["", f"## Verify and repair: `{v['spec']}`", ""]
+    if v.get("skipped"):
+        return [*lines, f"Not run: {v['skipped']}."]
+    before = v["before"]
+    intro = (
+        f"Every property of `{v['spec']}` decided exactly on the MSVIPER tree's "
+        f"{len(before.boxes)} leaf boxes (`msviper verify`)"
+    )
+    if v.get("property") is None:
+        return [*lines, intro + f": {v['note']}.", "", _status_table(before, None)]
+    prop, pr, rep = v["property"], v["result_before"], v["report"]
+    mod, w = rep.modification, v["witness"]
+    claim = f"{prop.claim.kind} {', '.join(map(str, prop.claim.actions))}".strip()
+    lines += [
+        intro + "; the demo repairs the **first property in file order that the tree "
+        "violates** (the rule: `first_violated` in `msviper_gym/experiments/demo.py`):",
+        "",
+        f"> **{prop.name}** — {prop.description}",
+        f"> Claim: `{claim}`.",
+        "",
+        f"1. **Verified: violated** by {len(pr.violating)} of the {pr.meeting} leaves whose box "
+        f"meets the region. The first witness (leaf {w.leaf}, action `{w.action_name}`), an "
+        "observation the tree sends to that leaf, checked by running the tree on it:",
+        "",
+        f"   ![witness]({run.files['verify witness']})",
+        "",
+        f"2. **Repaired** with the `verified-repair` modifier through the fix pipeline "
+        "(`fix_tree`; this property alone; the repair may assign only the env's "
+        f"{run.actions.n} action ids): each violating leaf is split along the region and "
+        "its part inside gets the allowed action closest to its own. "
+        f"**N+ = {mod.n_plus}** of N1 = {mod.n1} nodes (N2 = {mod.n2}).",
+        f"3. **Verified again: {v['after'][pr.name].status}** (proved over every leaf).",
+        "",
+        "Every property before and after the repair:",
+        "",
+        _status_table(before, v["after"]),
+        "",
+        f"Measured on the {c.n_test_episodes} held-out `{run.final_stage}` test episodes "
+        "(the results table's seeds; before = the MSVIPER row):",
+        "",
+    ]
+    m = v["measured"]
+    rows = [
+        [label, fmt(m["before"].get(key), kind), fmt(m["after"].get(key), kind)]
+        for key, label, kind in (
+            ("success_rate", "success", "percent"),
+            ("collision_rate", "collision", "percent"),
+            ("timeout_rate", "timeout", "percent"),
+            ("reward_per_timestep", "reward/ts", "float"),
+        )
+    ]
+    lines.append(markdown_table(["metric", "before", "after"], rows))
+    links = [f"[`{run.files[k]}`]({run.files[k]})" for k in sorted(run.files)
+             if k.startswith("verify ")]
+    lines += ["", "Files: " + ", ".join(links) + "."]
+    return lines
+
+
+def _status_table(before: Any, after: Any) -> str:
+    from msviper_gym.report import markdown_table
+
+    rows = []
+    for r in before:
+        row = [f"`{r.name}`", f"{r.status} ({len(r.violating)} leaves)"]
+        if after is not None:
+            a = after[r.name]
+            row.append(f"{a.status} ({len(a.violating)} leaves)")
+        rows.append(row)
+    headers = ["property", "before"] + (["after"] if after is not None else [])
+    return markdown_table(headers, rows, align=["l"] * len(headers))
 
 
 def _findings(ours: Mapping[str, Mapping[str, Any]]) -> list[str]:
@@ -630,6 +776,8 @@ def _describe_file(key: str, run: DemoRun) -> str:
     if kind == "tree":
         name, _, fmt_ = rest.rpartition(" ")
         return f"the {_label(run, name)} tree {_TREE_TEXT.get(fmt_, fmt_)}"
+    if kind == "verify" and rest.startswith("tree "):
+        return f"the repaired MSVIPER tree {_TREE_TEXT.get(rest[5:], rest[5:])}"
     if kind == "trajectory":
         return f"the {_label(run, rest)} trajectory, with frames"
     return key
