@@ -49,6 +49,7 @@ nav:
       - MSViper/Indoor-v0: envs/indoor.md
       - MSViper/FindFollow-v0: envs/findfollow.md
       - MSViper/Terrain-v0: envs/terrain.md
+      - Any Gymnasium env: envs/any.md
   - Distillation: distillation.md
   - Distilling your own env: any-env.md
   - Trees and TreePolicy: tree.md

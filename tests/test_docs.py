@@ -11,9 +11,11 @@ env variables) are those of the code.
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -228,3 +230,40 @@ def test_plugin_guide_lists_every_target_metric() -> None:
     text = _pages()["plugins.md"]
     for metric in TARGET_METRICS:
         assert f"`{metric}`" in text, f"docs/plugins.md does not list target metric {metric!r}"
+
+
+# --------------------------------------------------------------------------- the strict build
+def _docs_check_command() -> list[str]:
+    """The mkdocs command of the Makefile's ``docs-check`` target (what ``make test`` runs)."""
+    lines = (ROOT / "Makefile").read_text(encoding="utf-8").splitlines()
+    start = lines.index(next(ln for ln in lines if ln.startswith("docs-check:")))
+    recipe = next(ln for ln in lines[start + 1:] if ln.startswith("\t"))
+    words = recipe.split()
+    return words[words.index(next(w for w in words if w.endswith("mkdocs"))) + 1:]
+
+
+def test_make_test_builds_the_docs_strictly_and_loudly() -> None:
+    lines = (ROOT / "Makefile").read_text(encoding="utf-8").splitlines()
+    test_target = next(ln for ln in lines if ln.startswith("test:"))
+    assert "docs-check" in test_target.split(":", 1)[1].split()
+    args = _docs_check_command()
+    assert args[0] == "build" and "--strict" in args
+    # mkdocs counts only the warnings it logs: a quiet strict build passes a broken link
+    assert "--quiet" not in args and "-q" not in args
+
+
+def test_the_docs_check_fails_on_a_broken_link(tmp_path: Path) -> None:
+    pytest.importorskip("material")
+    config = _config()
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "index.md").write_text("# Home\n\nSee [the missing page](missing.md).\n", "utf-8")
+    config.update(docs_dir=str(docs), nav=[{"Home": "index.md"}], site_dir=str(tmp_path / "site"))
+    (tmp_path / "mkdocs.yml").write_text(yaml.safe_dump(config), encoding="utf-8")
+    args = [a for a in _docs_check_command() if not a.startswith("--site-dir") and a != "site"]
+    run = subprocess.run(
+        [sys.executable, "-m", "mkdocs", *args, "-f", str(tmp_path / "mkdocs.yml")],
+        capture_output=True, text=True, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+    )
+    assert run.returncode != 0, run.stdout + run.stderr
+    assert "missing.md" in run.stdout + run.stderr
