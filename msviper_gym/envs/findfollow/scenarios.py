@@ -6,8 +6,9 @@ robot, the lidar and the social-force constants (the same tables, keys and check
 the warehouse to generate, the person and the target detector, the following band, the
 rewards, the time limit, plus the curriculum order and its training budgets.
 
-Every key is checked, with the value checkers of the indoor loader
-(:mod:`msviper_gym.envs.indoor.scenarios`); a mistake is one line naming the file, the key, what
+Every key is checked, with the value checkers every family shares
+(:mod:`msviper_gym.envs._scenario_file`, raising the indoor loader's :class:`ScenarioError`); a
+mistake is one line naming the file, the key, what
 was found and the valid range (the nearest valid name for a typo). Settings that cannot produce
 a world - a door narrower than the robot needs, a warehouse too small for its grid of rooms -
 are refused here, before any episode runs.
@@ -16,43 +17,32 @@ are refused here, before any episode runs.
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from msviper_gym.envs.indoor.scenarios import (
-    _LIDAR,
-    _ROBOT,
-    _SOCIAL,
+from msviper_gym.envs._scenario_file import (
     Checker,
     Count,
-    LidarConfig,
     Range,
+    ScenarioSetChecks,
+    check_header,
+    merge_scenario,
+    read_curriculum,
+    read_toml,
+    resolve_scenario_file,
+)
+from msviper_gym.envs.indoor.scenarios import (
+    READER,
+    LidarConfig,
     RobotConfig,
     ScenarioError,
     SocialForceConfig,
-    _choice,
-    _count,
-    _float,
-    _int,
-    _int_list,
-    _names,
-    _pair,
-    _positive,
-    _range,
-    _str,
-    _table,
+    read_robot_lidar_social,
 )
-from msviper_gym.errors import UnknownScenarioError, unknown_name_message
-from msviper_gym.resources import scenario_path
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from msviper_gym.errors import UnknownScenarioError
 
 __all__ = [
     "STAGES",
@@ -181,7 +171,7 @@ class Scenario:
 
 
 @dataclass(frozen=True)
-class ScenarioSet:
+class ScenarioSet(ScenarioSetChecks):
     """A parsed find-and-follow scenario file: shared settings, the stages and the curriculum."""
 
     scenarios: Mapping[str, Scenario]
@@ -195,36 +185,11 @@ class ScenarioSet:
     source: str = "<code>"
 
     def __post_init__(self) -> None:
-        if not self.scenarios:
-            raise ScenarioError(f"{self.source}: defines no scenarios")
-        for key, scenario in self.scenarios.items():
-            if key != scenario.name:
-                raise ScenarioError(f"{self.source}: scenario {key!r} is named {scenario.name!r}")
-        for group, names in (("curriculum.order", self.curriculum), ("curriculum.stress", self.stress)):
-            for name in names:
-                if name not in self.scenarios:
-                    raise ScenarioError(
-                        unknown_name_message("scenario", name, self.names, where=f"{self.source}: {group}")
-                    )
-        if self.timesteps and len(self.timesteps) != len(self.curriculum):
-            raise ScenarioError(
-                f"{self.source}: curriculum.timesteps has {len(self.timesteps)} budgets for "
-                f"{len(self.curriculum)} stages {list(self.curriculum)}; give one per stage"
-            )
-
-    @property
-    def names(self) -> list[str]:
-        """The scenario names in file order."""
-        return list(self.scenarios)
+        self.check_scenarios(ScenarioError)
 
     def get(self, name: str) -> Scenario:
         """The scenario called ``name``; an unknown name raises :class:`UnknownScenarioError`."""
-        try:
-            return self.scenarios[name]
-        except (KeyError, TypeError):
-            raise UnknownScenarioError(
-                unknown_name_message("scenario", name, self.names, context=f"in {self.source}")
-            ) from None
+        return super().get(name)
 
     def max_episode_steps(self) -> int:
         """The longest time limit of any scenario, in control steps."""
@@ -237,6 +202,15 @@ class ScenarioSet:
 
 # ---------------------------------------------------------------------------------------------
 # Parsing.
+
+_float = READER.float_
+_positive = READER.positive
+_int = READER.int_
+_range = READER.range_
+_count = READER.count
+_pair = READER.pair
+_str = READER.str_
+_choice = READER.choice
 
 
 def _grid(where: str, value: Any) -> tuple[int, int]:
@@ -300,33 +274,12 @@ _TABLES: dict[str, tuple[dict[str, Checker], type]] = {
 }
 _TOP = ("schema_version", "robot", "lidar", "social_force", "curriculum", "defaults", "scenarios")
 
-def _check_scenario_table(where: str, table: Any) -> dict[str, Any]:
-    if not isinstance(table, Mapping):
-        raise ScenarioError(f"{where}: expected a table, got {table!r} ({type(table).__name__})")
-    checked: dict[str, Any] = {}
-    for key, value in table.items():
-        if key in _SCALARS:
-            checked[key] = _SCALARS[key](f"{where}.{key}", value)
-        elif key in _TABLES:
-            checked[key] = _table(f"{where}.{key}", value, _TABLES[key][0], required=False)
-        else:
-            raise ScenarioError(
-                unknown_name_message("key", key, [*_SCALARS, *_TABLES], where=where, expected="some of")
-            )
-    return checked
+_SCHEMAS = {key: schema for key, (schema, _) in _TABLES.items()}
+_RECORDS = {key: cls for key, (_, cls) in _TABLES.items()}
 
 
 def _build_scenario(where: str, name: str, defaults: dict, own: dict, robot: RobotConfig) -> Scenario:
-    merged: dict[str, Any] = {}
-    for key in _SCALARS:
-        if key in own:
-            merged[key] = own[key]
-        elif key in defaults:
-            merged[key] = defaults[key]
-    for key, (_, cls) in _TABLES.items():
-        if key in defaults or key in own:
-            merged[key] = cls(**{**defaults.get(key, {}), **own.get(key, {})})
-    scenario = Scenario(name=name, **merged)
+    scenario = Scenario(name=name, **merge_scenario(defaults, own, _SCALARS, _RECORDS))
     check_feasible(where, scenario, robot)
     return scenario
 
@@ -409,35 +362,17 @@ def check_feasible(where: str, s: Scenario, robot: RobotConfig) -> None:
 
 def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> ScenarioSet:
     """Validate the parsed TOML ``data`` of a scenario file and build the :class:`ScenarioSet`."""
-    for key in data:
-        if key not in _TOP:
-            raise ScenarioError(
-                unknown_name_message("top-level key", key, _TOP, where=source, expected="some of")
-            )
-    version = data.get("schema_version", SCHEMA_VERSION)
-    if version != SCHEMA_VERSION:
-        raise ScenarioError(f"{source}: schema_version {version!r} is not supported; expected {SCHEMA_VERSION}")
-    robot = RobotConfig(**_table(f"{source}: [robot]", data.get("robot", {}), _ROBOT, False))
-    lidar = LidarConfig(**_table(f"{source}: [lidar]", data.get("lidar", {}), _LIDAR, False))
-    if lidar.fov_deg[1] - lidar.fov_deg[0] > 360.0 or lidar.fov_deg[0] == lidar.fov_deg[1]:
-        raise ScenarioError(f"{source}: [lidar].fov_deg must span (0, 360] degrees, got {lidar.fov_deg}")
-    social = SocialForceConfig(
-        **_table(f"{source}: [social_force]", data.get("social_force", {}), _SOCIAL, False)
-    )
-    curriculum = _table(
-        f"{source}: [curriculum]",
-        data.get("curriculum", {}),
-        {"order": _names, "stress": _names, "timesteps": _int_list},
-        False,
-    )
-    defaults = _check_scenario_table(f"{source}: [defaults]", data.get("defaults", {}))
+    check_header(data, source, _TOP, SCHEMA_VERSION, ScenarioError)
+    robot, lidar, social = read_robot_lidar_social(data, source)
+    curriculum = read_curriculum(data, source, READER)
+    defaults = READER.scenario_table(f"{source}: [defaults]", data.get("defaults", {}), _SCALARS, _SCHEMAS)
     tables = data.get("scenarios", {})
     if not isinstance(tables, Mapping) or not tables:
         raise ScenarioError(f"{source}: expected at least one [scenarios.<name>] table")
     scenarios: dict[str, Scenario] = {}
     for name, table in tables.items():
         where = f"{source}: [scenarios.{name}]"
-        own = _check_scenario_table(where, table)
+        own = READER.scenario_table(where, table, _SCALARS, _SCHEMAS)
         scenarios[name] = _build_scenario(where, name, defaults, own, robot)
     return ScenarioSet(
         scenarios=scenarios,
@@ -453,12 +388,7 @@ def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> Scenario
 
 @lru_cache(maxsize=16)
 def _load_cached(path: str, mtime_ns: int) -> ScenarioSet:
-    text = Path(path).read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
-    return parse_scenarios(data, source=path)
+    return parse_scenarios(read_toml(path, ScenarioError), source=path)
 
 
 def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
@@ -469,13 +399,5 @@ def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
     """
     if isinstance(path, ScenarioSet):
         return path
-    if path is None:
-        resolved = scenario_path(DEFAULT_SCENARIO_FILE)
-    else:
-        resolved = Path(path)
-        if not resolved.is_file() and resolved.suffix in ("", ".toml") and len(resolved.parts) == 1:
-            resolved = scenario_path(str(path))
-    if not resolved.is_file():
-        raise FileNotFoundError(f"scenario file {str(resolved)!r} does not exist")
-    resolved = resolved.resolve()
+    resolved = resolve_scenario_file(path, DEFAULT_SCENARIO_FILE)
     return _load_cached(str(resolved), resolved.stat().st_mtime_ns)

@@ -14,8 +14,7 @@ Scenarios are injected, not subclassed (Jumanji's style): the env takes a :class
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -23,14 +22,20 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.errors import MsviperError, UnknownScenarioError, unknown_name_message
-from msviper_gym.resources import scenario_path
+from msviper_gym.envs._scenario_file import (
+    Checker,
+    Count,
+    Range,
+    ScenarioSetChecks,
+    ValueReader,
+    check_header,
+    merge_scenario,
+    read_curriculum,
+    read_toml,
+    resolve_scenario_file,
+)
+from msviper_gym.errors import MsviperError, UnknownScenarioError
 from msviper_gym.sensors import LidarSpec
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
 
 __all__ = [
     "BlockadeConfig",
@@ -46,6 +51,8 @@ __all__ = [
     "SocialForceConfig",
     "UnknownScenarioError",
     "load_scenarios",
+    "parse_scenarios",
+    "read_robot_lidar_social",
 ]
 
 SCHEMA_VERSION = 1
@@ -53,147 +60,26 @@ SCHEMA_VERSION = 1
 #: reads; ``gym.make`` passes the ``scenario_file`` that ``registry.toml`` names.
 DEFAULT_SCENARIO_FILE = "indoor.toml"
 
-Range = tuple[float, float]
-Count = tuple[int, int]
-
-
 class ScenarioError(MsviperError, ValueError):
     """A scenario file (or a scenario table given in code) is malformed."""
 
 
 # ---------------------------------------------------------------------------------------------
-# Value checkers: each takes (where, value) and returns the normalised value or raises.
+# Value checkers (shared by the families; see :mod:`msviper_gym.envs._scenario_file`): each takes
+# (where, value) and returns the normalised value or raises :class:`ScenarioError`.
 
-
-def _type_name(value: Any) -> str:
-    return type(value).__name__
-
-
-def _number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: expected a number, got {value!r} ({_type_name(value)})")
-    return float(value)
-
-
-def _float(low: float | None = None, high: float | None = None, *, finite: bool = True):
-    def check(where: str, value: Any) -> float:
-        x = _number(where, value)
-        if math.isnan(x) or (finite and math.isinf(x)):
-            raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
-        if low is not None and x < low:
-            raise ScenarioError(f"{where}: expected a number >= {low}, got {value!r}")
-        if high is not None and x > high:
-            raise ScenarioError(f"{where}: expected a number <= {high}, got {value!r}")
-        return x
-
-    return check
-
-
-def _positive(finite: bool = True):
-    def check(where: str, value: Any) -> float:
-        x = _float(finite=finite)(where, value)
-        if not x > 0:
-            raise ScenarioError(f"{where}: expected a number > 0, got {value!r}")
-        return x
-
-    return check
-
-
-def _int(low: int | None = None):
-    def check(where: str, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where}: expected an integer, got {value!r} ({_type_name(value)})")
-        if low is not None and value < low:
-            raise ScenarioError(f"{where}: expected an integer >= {low}, got {value!r}")
-        return int(value)
-
-    return check
-
-
-def _int_list(where: str, value: Any) -> tuple[int, ...]:
-    if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"{where}: expected a list of integers, got {value!r} ({_type_name(value)})")
-    return tuple(_int(1)(f"{where}[{i}]", v) for i, v in enumerate(value))
-
-
-def _range(low: float | None = None):
-    def check(where: str, value: Any) -> Range:
-        if isinstance(value, (list, tuple)):
-            if len(value) != 2:
-                raise ScenarioError(f"{where}: expected a number or [low, high], got {value!r}")
-            lo, hi = (_float(low)(where, v) for v in value)
-        else:
-            lo = hi = _float(low)(where, value)
-        if lo > hi:
-            raise ScenarioError(f"{where}: expected [low, high] with low <= high, got {value!r}")
-        return (lo, hi)
-
-    return check
-
-
-def _count(where: str, value: Any) -> Count:
-    if isinstance(value, (list, tuple)):
-        if len(value) != 2:
-            raise ScenarioError(f"{where}: expected an integer or [low, high], got {value!r}")
-        lo, hi = (_int(0)(where, v) for v in value)
-    else:
-        lo = hi = _int(0)(where, value)
-    if lo > hi:
-        raise ScenarioError(f"{where}: expected [low, high] with low <= high, got {value!r}")
-    return (lo, hi)
-
-
-def _pair(where: str, value: Any) -> tuple[float, float]:
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ScenarioError(f"{where}: expected [x, y], got {value!r}")
-    return (_positive()(where, value[0]), _positive()(where, value[1]))
-
-
-def _bool(where: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise ScenarioError(f"{where}: expected true or false, got {value!r}")
-    return value
-
-
-def _str(where: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{where}: expected a string, got {value!r}")
-    return value
-
-
-def _choice(*options: str):
-    def check(where: str, value: Any) -> str:
-        text = _str(where, value)
-        if text not in options:
-            raise ScenarioError(unknown_name_message("value", value, options, where=where))
-        return text
-
-    return check
-
-
-def _names(where: str, value: Any) -> tuple[str, ...]:
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ScenarioError(f"{where}: expected a list of scenario names, got {value!r}")
-    return tuple(value)
-
-
-Checker = Callable[[str, Any], Any]
-
-
-def _table(where: str, value: Any, schema: Mapping[str, Checker], required: bool) -> dict:
-    """Check a TOML table against ``schema`` (key -> checker); return the checked values."""
-    if not isinstance(value, Mapping):
-        raise ScenarioError(f"{where}: expected a table, got {value!r} ({_type_name(value)})")
-    for key in value:
-        if key not in schema:
-            raise ScenarioError(
-                unknown_name_message("key", key, schema, where=where, expected="some of")
-            )
-    if required:
-        missing = [k for k in schema if k not in value]
-        if missing:
-            raise ScenarioError(f"{where}: missing key(s) {missing}")
-    return {k: schema[k](f"{where}.{k}", v) for k, v in value.items()}
+#: The value checkers of this file (and of ``envs/findfollow.toml``), raising ScenarioError.
+READER = ValueReader(ScenarioError)
+_float = READER.float_
+_positive = READER.positive
+_int = READER.int_
+_range = READER.range_
+_count = READER.count
+_pair = READER.pair
+_bool = READER.bool_
+_str = READER.str_
+_choice = READER.choice
+_table = READER.table
 
 
 # ---------------------------------------------------------------------------------------------
@@ -380,7 +266,7 @@ class Scenario:
 
 
 @dataclass(frozen=True)
-class ScenarioSet:
+class ScenarioSet(ScenarioSetChecks):
     """A parsed scenario file: shared settings plus the named scenarios and the curriculum."""
 
     scenarios: Mapping[str, Scenario]
@@ -396,22 +282,7 @@ class ScenarioSet:
     source: str = "<code>"
 
     def __post_init__(self) -> None:
-        if not self.scenarios:
-            raise ScenarioError(f"{self.source}: defines no scenarios")
-        for key, scenario in self.scenarios.items():
-            if key != scenario.name:
-                raise ScenarioError(f"{self.source}: scenario {key!r} is named {scenario.name!r}")
-        for group, names in (("curriculum.order", self.curriculum), ("curriculum.stress", self.stress)):
-            for name in names:
-                if name not in self.scenarios:
-                    raise ScenarioError(
-                        unknown_name_message("scenario", name, self.names, where=f"{self.source}: {group}")
-                    )
-        if self.timesteps and len(self.timesteps) != len(self.curriculum):
-            raise ScenarioError(
-                f"{self.source}: curriculum.timesteps has {len(self.timesteps)} budgets for "
-                f"{len(self.curriculum)} stages {list(self.curriculum)}; give one per stage"
-            )
+        self.check_scenarios(ScenarioError)
         if any(t <= 0 for t in self.timesteps):
             raise ScenarioError(
                 f"{self.source}: curriculum.timesteps must be positive, got {list(self.timesteps)}"
@@ -419,19 +290,9 @@ class ScenarioSet:
         for name, scenario in self.scenarios.items():
             _check_placements(f"{self.source}: [scenarios.{name}]", scenario, self.robot)
 
-    @property
-    def names(self) -> list[str]:
-        """The scenario names in file order."""
-        return list(self.scenarios)
-
     def get(self, name: str) -> Scenario:
         """The scenario called ``name``; an unknown name raises :class:`UnknownScenarioError`."""
-        try:
-            return self.scenarios[name]
-        except (KeyError, TypeError):
-            raise UnknownScenarioError(
-                unknown_name_message("scenario", name, self.names, context=f"in {self.source}")
-            ) from None
+        return super().get(name)
 
     def capacity(self) -> tuple[int, int, int]:
         """(segments, circles, pedestrians) large enough for a world of any scenario."""
@@ -525,38 +386,16 @@ _TOP = ("schema_version", "robot", "lidar", "rewards", "social_force", "curricul
         "defaults", "scenarios")
 
 
-def _scenario_keys() -> list[str]:
-    return list(_SCENARIO_SCALARS) + list(_SCENARIO_TABLES)
+_SCENARIO_SCHEMAS = {key: schema for key, (schema, _) in _SCENARIO_TABLES.items()}
+_SCENARIO_RECORDS = {key: cls for key, (_, cls) in _SCENARIO_TABLES.items()}
 
 
 def _check_scenario_table(where: str, table: Any) -> dict[str, Any]:
-    if not isinstance(table, Mapping):
-        raise ScenarioError(f"{where}: expected a table, got {table!r} ({_type_name(table)})")
-    checked: dict[str, Any] = {}
-    for key, value in table.items():
-        if key in _SCENARIO_SCALARS:
-            checked[key] = _SCENARIO_SCALARS[key](f"{where}.{key}", value)
-        elif key in _SCENARIO_TABLES:
-            schema, _ = _SCENARIO_TABLES[key]
-            checked[key] = _table(f"{where}.{key}", value, schema, required=False)
-        else:
-            raise ScenarioError(
-                unknown_name_message("key", key, _scenario_keys(), where=where, expected="some of")
-            )
-    return checked
+    return READER.scenario_table(where, table, _SCENARIO_SCALARS, _SCENARIO_SCHEMAS)
 
 
 def _build_scenario(where: str, name: str, defaults: dict, own: dict) -> Scenario:
-    merged: dict[str, Any] = {}
-    for key in _SCENARIO_SCALARS:
-        if key in own:
-            merged[key] = own[key]
-        elif key in defaults:
-            merged[key] = defaults[key]
-    for key, (_, cls) in _SCENARIO_TABLES.items():
-        if key in defaults or key in own:
-            merged[key] = cls(**{**defaults.get(key, {}), **own.get(key, {})})
-    scenario = Scenario(name=name, **merged)
+    scenario = Scenario(name=name, **merge_scenario(defaults, own, _SCENARIO_SCALARS, _SCENARIO_RECORDS))
     _check_feasible(where, scenario)
     return scenario
 
@@ -646,27 +485,27 @@ def _check_placements(where: str, s: Scenario, robot: RobotConfig) -> None:
         )
 
 
-def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> ScenarioSet:
-    """Validate the parsed TOML ``data`` of a scenario file and build the :class:`ScenarioSet`."""
-    for key in data:
-        if key not in _TOP:
-            raise ScenarioError(
-                unknown_name_message("top-level key", key, _TOP, where=source, expected="some of")
-            )
-    version = data.get("schema_version", SCHEMA_VERSION)
-    if version != SCHEMA_VERSION:
-        raise ScenarioError(f"{source}: schema_version {version!r} is not supported; expected {SCHEMA_VERSION}")
+def read_robot_lidar_social(
+    data: Mapping[str, Any], source: str
+) -> tuple[RobotConfig, LidarConfig, SocialForceConfig]:
+    """The checked ``[robot]``, ``[lidar]`` and ``[social_force]`` tables of a scenario file
+    (``envs/indoor.toml`` and ``envs/findfollow.toml`` share them, keys and checks)."""
     robot = RobotConfig(**_table(f"{source}: [robot]", data.get("robot", {}), _ROBOT, False))
     lidar = LidarConfig(**_table(f"{source}: [lidar]", data.get("lidar", {}), _LIDAR, False))
     if lidar.fov_deg[1] - lidar.fov_deg[0] > 360.0 or lidar.fov_deg[0] == lidar.fov_deg[1]:
         raise ScenarioError(f"{source}: [lidar].fov_deg must span (0, 360] degrees, got {lidar.fov_deg}")
-    rewards = RewardConfig(**_table(f"{source}: [rewards]", data.get("rewards", {}), _REWARDS, False))
     social = SocialForceConfig(
         **_table(f"{source}: [social_force]", data.get("social_force", {}), _SOCIAL, False)
     )
-    curriculum = _table(
-        f"{source}: [curriculum]", data.get("curriculum", {}), {"order": _names, "stress": _names, "timesteps": _int_list}, False
-    )
+    return robot, lidar, social
+
+
+def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> ScenarioSet:
+    """Validate the parsed TOML ``data`` of a scenario file and build the :class:`ScenarioSet`."""
+    check_header(data, source, _TOP, SCHEMA_VERSION, ScenarioError)
+    robot, lidar, social = read_robot_lidar_social(data, source)
+    rewards = RewardConfig(**_table(f"{source}: [rewards]", data.get("rewards", {}), _REWARDS, False))
+    curriculum = read_curriculum(data, source, READER)
     defaults = _check_scenario_table(f"{source}: [defaults]", data.get("defaults", {}))
     tables = data.get("scenarios", {})
     if not isinstance(tables, Mapping) or not tables:
@@ -690,12 +529,7 @@ def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> Scenario
 
 @lru_cache(maxsize=16)
 def _load_cached(path: str, mtime_ns: int) -> ScenarioSet:
-    text = Path(path).read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
-    return parse_scenarios(data, source=path)
+    return parse_scenarios(read_toml(path, ScenarioError), source=path)
 
 
 def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
@@ -707,13 +541,5 @@ def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
     """
     if isinstance(path, ScenarioSet):
         return path
-    if path is None:
-        resolved = scenario_path(DEFAULT_SCENARIO_FILE)
-    else:
-        resolved = Path(path)
-        if not resolved.is_file() and resolved.suffix in ("", ".toml") and len(resolved.parts) == 1:
-            resolved = scenario_path(str(path))
-    if not resolved.is_file():
-        raise FileNotFoundError(f"scenario file {str(resolved)!r} does not exist")
-    resolved = resolved.resolve()
+    resolved = resolve_scenario_file(path, DEFAULT_SCENARIO_FILE)
     return _load_cached(str(resolved), resolved.stat().st_mtime_ns)
