@@ -17,20 +17,25 @@ from __future__ import annotations
 
 import itertools
 import math
-import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from msviper_gym.errors import MsviperError, UnknownScenarioError, unknown_name_message
-from msviper_gym.resources import scenario_path
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from msviper_gym.envs._scenario_file import (
+    Checker,
+    Count,
+    Range,
+    ScenarioSetChecks,
+    ValueReader,
+    check_header,
+    merge_scenario,
+    read_curriculum,
+    read_toml,
+    resolve_scenario_file,
+)
+from msviper_gym.errors import MsviperError, UnknownScenarioError
 
 __all__ = [
     "DEFAULT_SCENARIO_FILE",
@@ -57,106 +62,26 @@ SCHEMA_VERSION = 1
 #: passes the ``scenario_file`` that ``registry.toml`` names.
 DEFAULT_SCENARIO_FILE = "terrain.toml"
 
-Range = tuple[float, float]
-Count = tuple[int, int]
-
-
 class TerrainScenarioError(MsviperError, ValueError):
     """A terrain scenario file (or a scenario given in code) is malformed or infeasible."""
 
 
 # ---------------------------------------------------------------------------------------------
-# Value checkers: each takes (where, value) and returns the normalised value or raises.
+# Value checkers (shared by the families; see :mod:`msviper_gym.envs._scenario_file`): each takes
+# (where, value) and returns the normalised value or raises :class:`TerrainScenarioError`.
+
+#: The value checkers of this file, raising TerrainScenarioError.
+READER = ValueReader(TerrainScenarioError)
+_float = READER.float_
+_int = READER.int_
+_range = READER.range_
+_count = READER.count
+_str = READER.str_
+_choice = READER.choice
 
 
-def _number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TerrainScenarioError(f"{where}: expected a number, got {value!r} ({type(value).__name__})")
-    x = float(value)
-    if not math.isfinite(x):
-        raise TerrainScenarioError(f"{where}: expected a finite number, got {value!r}")
-    return x
-
-
-def _float(low: float | None = None, high: float | None = None, *, strict: bool = False):
-    def check(where: str, value: Any) -> float:
-        x = _number(where, value)
-        if low is not None and (x <= low if strict else x < low):
-            raise TerrainScenarioError(f"{where}: expected a number {'>' if strict else '>='} {low}, got {value!r}")
-        if high is not None and x > high:
-            raise TerrainScenarioError(f"{where}: expected a number <= {high}, got {value!r}")
-        return x
-
-    return check
-
-
-def _positive(high: float | None = None):
-    return _float(0.0, high, strict=True)
-
-
-def _int(low: int = 0):
-    def check(where: str, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise TerrainScenarioError(f"{where}: expected an integer, got {value!r} ({type(value).__name__})")
-        if value < low:
-            raise TerrainScenarioError(f"{where}: expected an integer >= {low}, got {value!r}")
-        return int(value)
-
-    return check
-
-
-def _range(low: float = 0.0, high: float | None = None):
-    def check(where: str, value: Any) -> Range:
-        if isinstance(value, (list, tuple)):
-            if len(value) != 2:
-                raise TerrainScenarioError(f"{where}: expected a number or [low, high], got {value!r}")
-            lo, hi = (_float(low, high)(where, v) for v in value)
-        else:
-            lo = hi = _float(low, high)(where, value)
-        if lo > hi:
-            raise TerrainScenarioError(f"{where}: expected [low, high] with low <= high, got {value!r}")
-        return (lo, hi)
-
-    return check
-
-
-def _count(where: str, value: Any) -> Count:
-    if isinstance(value, (list, tuple)):
-        if len(value) != 2:
-            raise TerrainScenarioError(f"{where}: expected an integer or [low, high], got {value!r}")
-        lo, hi = (_int(0)(where, v) for v in value)
-    else:
-        lo = hi = _int(0)(where, value)
-    if lo > hi:
-        raise TerrainScenarioError(f"{where}: expected [low, high] with low <= high, got {value!r}")
-    return (lo, hi)
-
-
-def _str(where: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise TerrainScenarioError(f"{where}: expected a string, got {value!r}")
-    return value
-
-
-def _choice(*options: str):
-    def check(where: str, value: Any) -> str:
-        if value not in options:
-            raise TerrainScenarioError(unknown_name_message("value", value, options, where=where))
-        return str(value)
-
-    return check
-
-
-def _names(where: str, value: Any) -> tuple[str, ...]:
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise TerrainScenarioError(f"{where}: expected a list of scenario names, got {value!r}")
-    return tuple(value)
-
-
-def _int_list(where: str, value: Any) -> tuple[int, ...]:
-    if not isinstance(value, list):
-        raise TerrainScenarioError(f"{where}: expected a list of integers, got {value!r}")
-    return tuple(_int(1)(f"{where}[{i}]", v) for i, v in enumerate(value))
+def _positive(high: float | None = None) -> Checker:
+    return READER.float_(0.0, high, strict=True)
 
 
 def _edges(where: str, value: Any) -> tuple[float, ...]:
@@ -166,19 +91,6 @@ def _edges(where: str, value: Any) -> tuple[float, ...]:
     if any(b <= a for a, b in itertools.pairwise(edges)):
         raise TerrainScenarioError(f"{where}: ring edges must be strictly increasing, got {list(edges)}")
     return edges
-
-
-Checker = Callable[[str, Any], Any]
-
-
-def _table(where: str, value: Any, schema: Mapping[str, Checker]) -> dict[str, Any]:
-    """Check a TOML table against ``schema`` (key -> checker); return the checked values."""
-    if not isinstance(value, Mapping):
-        raise TerrainScenarioError(f"{where}: expected a table, got {value!r} ({type(value).__name__})")
-    for key in value:
-        if key not in schema:
-            raise TerrainScenarioError(unknown_name_message("key", key, schema, where=where, expected="some of"))
-    return {k: schema[k](f"{where}.{k}", v) for k, v in value.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -347,7 +259,7 @@ class Scenario:
 
 
 @dataclass(frozen=True)
-class ScenarioSet:
+class ScenarioSet(ScenarioSetChecks):
     """A parsed terrain scenario file: shared settings, the scenarios and the curriculum."""
 
     scenarios: Mapping[str, Scenario]
@@ -362,38 +274,15 @@ class ScenarioSet:
     source: str = "<code>"
 
     def __post_init__(self) -> None:
-        if not self.scenarios:
-            raise TerrainScenarioError(f"{self.source}: defines no scenarios")
-        for key, scenario in self.scenarios.items():
-            if key != scenario.name:
-                raise TerrainScenarioError(f"{self.source}: scenario {key!r} is named {scenario.name!r}")
-            _check_feasible(f"{self.source}: [scenarios.{key}]", scenario, self)
-        for group, names in (("curriculum.order", self.curriculum), ("curriculum.stress", self.stress)):
-            for name in names:
-                if name not in self.scenarios:
-                    raise TerrainScenarioError(
-                        unknown_name_message("scenario", name, self.names, where=f"{self.source}: {group}")
-                    )
-        if self.timesteps and len(self.timesteps) != len(self.curriculum):
-            raise TerrainScenarioError(
-                f"{self.source}: curriculum.timesteps has {len(self.timesteps)} budgets for "
-                f"{len(self.curriculum)} stages {list(self.curriculum)}; give one per stage"
-            )
+        self.check_scenarios(
+            TerrainScenarioError,
+            each=lambda key, scenario: _check_feasible(f"{self.source}: [scenarios.{key}]", scenario, self),
+        )
         _check_shared(self)
-
-    @property
-    def names(self) -> list[str]:
-        """The scenario names in file order."""
-        return list(self.scenarios)
 
     def get(self, name: str) -> Scenario:
         """The scenario called ``name``; an unknown name raises :class:`UnknownScenarioError`."""
-        try:
-            return self.scenarios[name]
-        except (KeyError, TypeError):
-            raise UnknownScenarioError(
-                unknown_name_message("scenario", name, self.names, context=f"in {self.source}")
-            ) from None
+        return super().get(name)
 
     def max_episode_steps(self) -> int:
         """The longest time limit of any scenario, in control steps."""
@@ -513,42 +402,26 @@ _SCENARIO_TABLES: dict[str, tuple[type, dict[str, Checker]]] = {
 _TOP = ("schema_version", *_SHARED, "curriculum", "defaults", "scenarios")
 
 
+_SCENARIO_SCHEMAS = {key: schema for key, (_, schema) in _SCENARIO_TABLES.items()}
+_SCENARIO_RECORDS = {key: cls for key, (cls, _) in _SCENARIO_TABLES.items()}
+
+
 def _check_scenario_table(where: str, table: Any) -> dict[str, Any]:
-    if not isinstance(table, Mapping):
-        raise TerrainScenarioError(f"{where}: expected a table, got {table!r} ({type(table).__name__})")
-    checked: dict[str, Any] = {}
-    for key, value in table.items():
-        if key in _SCENARIO_SCALARS:
-            checked[key] = _SCENARIO_SCALARS[key](f"{where}.{key}", value)
-        elif key in _SCENARIO_TABLES:
-            checked[key] = _table(f"{where}.{key}", value, _SCENARIO_TABLES[key][1])
-        else:
-            keys = list(_SCENARIO_SCALARS) + list(_SCENARIO_TABLES)
-            raise TerrainScenarioError(unknown_name_message("key", key, keys, where=where, expected="some of"))
-    return checked
+    return READER.scenario_table(where, table, _SCENARIO_SCALARS, _SCENARIO_SCHEMAS)
 
 
 def _build_scenario(name: str, defaults: dict[str, Any], own: dict[str, Any]) -> Scenario:
-    merged: dict[str, Any] = {k: own.get(k, defaults[k]) for k in _SCENARIO_SCALARS if k in own or k in defaults}
-    for key, (cls, _) in _SCENARIO_TABLES.items():
-        merged[key] = cls(**{**defaults.get(key, {}), **own.get(key, {})})
-    return Scenario(name=name, **merged)
+    return Scenario(name=name, **merge_scenario(defaults, own, _SCENARIO_SCALARS, _SCENARIO_RECORDS))
 
 
 def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> ScenarioSet:
     """Validate the parsed TOML ``data`` of a terrain scenario file into a :class:`ScenarioSet`."""
-    for key in data:
-        if key not in _TOP:
-            raise TerrainScenarioError(unknown_name_message("top-level key", key, _TOP, where=source, expected="some of"))
-    version = data.get("schema_version", SCHEMA_VERSION)
-    if version != SCHEMA_VERSION:
-        raise TerrainScenarioError(f"{source}: schema_version {version!r} is not supported; expected {SCHEMA_VERSION}")
+    check_header(data, source, _TOP, SCHEMA_VERSION, TerrainScenarioError)
     shared = {
-        key: cls(**_table(f"{source}: [{key}]", data.get(key, {}), schema))
+        key: cls(**READER.table(f"{source}: [{key}]", data.get(key, {}), schema))
         for key, (cls, schema) in _SHARED.items()
     }
-    curriculum = _table(f"{source}: [curriculum]", data.get("curriculum", {}),
-                        {"order": _names, "stress": _names, "timesteps": _int_list})
+    curriculum = read_curriculum(data, source, READER)
     defaults = _check_scenario_table(f"{source}: [defaults]", data.get("defaults", {}))
     tables = data.get("scenarios", {})
     if not isinstance(tables, Mapping) or not tables:
@@ -569,11 +442,7 @@ def parse_scenarios(data: Mapping[str, Any], source: str = "<data>") -> Scenario
 
 @lru_cache(maxsize=16)
 def _load_cached(path: str, mtime_ns: int) -> ScenarioSet:
-    try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise TerrainScenarioError(f"{path}: not valid TOML: {exc}") from exc
-    return parse_scenarios(data, source=path)
+    return parse_scenarios(read_toml(path, TerrainScenarioError), source=path)
 
 
 def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
@@ -585,13 +454,5 @@ def load_scenarios(path: str | Path | ScenarioSet | None = None) -> ScenarioSet:
     """
     if isinstance(path, ScenarioSet):
         return path
-    if path is None:
-        resolved = scenario_path(DEFAULT_SCENARIO_FILE)
-    else:
-        resolved = Path(path)
-        if not resolved.is_file() and resolved.suffix in ("", ".toml") and len(resolved.parts) == 1:
-            resolved = scenario_path(str(path))
-    if not resolved.is_file():
-        raise FileNotFoundError(f"scenario file {str(resolved)!r} does not exist")
-    resolved = resolved.resolve()
+    resolved = resolve_scenario_file(path, DEFAULT_SCENARIO_FILE)
     return _load_cached(str(resolved), resolved.stat().st_mtime_ns)
