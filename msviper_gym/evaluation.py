@@ -16,7 +16,10 @@ before/after, the demo and the experiments, and the trajectories drawn in report
   recorded episodes themselves (actions, rewards, flags, executed ω; with ``record``, also the
   observations, the executed velocities and, where the env exposes its world, the positions),
   so nothing re-runs the same seeds to look at an episode;
-* summarises the rows with :func:`~msviper_gym.metrics.summarize`, a pure function.
+* summarises the rows with :func:`~msviper_gym.metrics.summarize`, a pure function;
+* keeps the per-episode ``info`` entries the env declares in ``metadata["episode_info_keys"]``
+  (e.g. FindFollow-v0's ``following_share``; or those given as ``episode_info=``): each row
+  gets the entry's value at the episode's last step, the summary its mean ``mean_<key>``.
 
 Episode ``k`` of ``evaluate(..., n_episodes, seed)`` is reset with ``seed + k``, the same seeds
 for every policy, so two policies meet the same situations. The metric definitions are in
@@ -68,6 +71,7 @@ __all__ = [
     "EvaluationResult",
     "Trial",
     "angular_fractions",
+    "declared_episode_info",
     "episode_metrics",
     "evaluate",
     "evaluate_trials",
@@ -187,7 +191,8 @@ class EvaluationResult:
         groups: dict[Any, list[dict[str, Any]]] = {}
         for row, t in zip(self.episodes, self.trials, strict=True):
             groups.setdefault(t.scenario, []).append(row)
-        return {sc: summarize(rows) for sc, rows in groups.items()}
+        keys = self.info.get("episode_info", ())
+        return {sc: summarize(rows, keys) for sc, rows in groups.items()}
 
     def _select(self, scenario: Any, where: Mapping[str, Any]) -> list[tuple[dict, Episode]]:
         out = []
@@ -239,6 +244,24 @@ def _positions(ep: Episode) -> None:
     ep.extra["room"] = snaps[0]["room"]
 
 
+def declared_episode_info(
+    make_env: Any, scenario: str | None = None, seed: int = 0
+) -> tuple[str, ...]:
+    """The per-episode ``info`` keys an env declares in ``metadata["episode_info_keys"]``
+    (an entry that measures the whole episode so far, e.g. a share of its steps), read from
+    one env ``make_env`` builds (and closes); ``()`` when it declares none."""
+    env = as_env_factory(make_env)(scenario, int(seed))
+    try:
+        keys = (getattr(env, "metadata", None) or {}).get("episode_info_keys", ())
+    finally:
+        env.close()
+    if isinstance(keys, str) or not all(isinstance(k, str) for k in keys):
+        raise EvaluationError(
+            f"metadata['episode_info_keys'] must be a sequence of info key names, got {keys!r}"
+        )
+    return tuple(keys)
+
+
 def evaluate_trials(
     policy: Any,
     make_env: Any,
@@ -252,6 +275,7 @@ def evaluate_trials(
     env_seed: int | None = None,
     record: Iterable[str] = (),
     info_keys: Sequence[str] = (),
+    episode_info: Sequence[str] | None = None,
     snapshot: Any = None,
 ) -> EvaluationResult:
     """Run ``policy`` once per trial and measure every episode: THE evaluation runner.
@@ -284,6 +308,11 @@ def evaluate_trials(
         ``extra["goal"]``, ``extra["room"]``; those episodes run one env at a time).
     info_keys:
         ``info`` entries to keep per step (``extra["info"][key]``).
+    episode_info:
+        Per-episode ``info`` entries to put in every row (their value at the episode's last
+        step; ``None`` where the env did not report it) and in the summary as
+        ``mean_<key>``; default: the keys the env declares
+        (:func:`declared_episode_info`). They are also kept per step like ``info_keys``.
     snapshot:
         A picklable ``snapshot(env)`` called after reset and every step
         (``extra["snapshots"]``; episodes then run one env at a time).
@@ -311,9 +340,12 @@ def evaluate_trials(
         steps = {sc: env_info.max_steps(sc, max_steps) for sc in scenarios}  # type: ignore[arg-type]
     angular = angular_fractions(env_info.action_table)
     linear = linear_fractions(env_info.action_table)
+    if episode_info is None:
+        episode_info = declared_episode_info(factory, scenarios[0], first_seed)
+    episode_info = tuple(episode_info)
     extra = StepRecording(
         velocity="velocity" in asked,
-        info_keys=tuple(info_keys),
+        info_keys=tuple(dict.fromkeys((*info_keys, *episode_info))),
         snapshot=world_snapshot if "positions" in asked else snapshot,
     )
     recorded: dict[int, Episode] = {}
@@ -343,7 +375,7 @@ def evaluate_trials(
     if "positions" in asked:
         for ep in recordings:
             _positions(ep)
-    rows = [episode_metrics(ep, angular, linear) for ep in recordings]
+    rows = [episode_metrics(ep, angular, linear, episode_info) for ep in recordings]
     info = {
         "scenarios": scenarios,
         "n_trials": len(trials),
@@ -351,7 +383,9 @@ def evaluate_trials(
         "env_seed": first_seed,
         "actor": actor.name,
     }
-    return EvaluationResult(rows, summarize(rows), info, trials, recordings)
+    if episode_info:
+        info["episode_info"] = list(episode_info)
+    return EvaluationResult(rows, summarize(rows, episode_info), info, trials, recordings)
 
 
 def evaluate(
@@ -369,6 +403,7 @@ def evaluate(
     env_info: EnvInfo | None = None,
     record: Iterable[str] = (),
     info_keys: Sequence[str] = (),
+    episode_info: Sequence[str] | None = None,
 ) -> EvaluationResult:
     """Run ``policy`` for ``n_episodes`` episodes in ``scenario`` and measure them.
 
@@ -387,7 +422,7 @@ def evaluate(
         Step cap per episode; default: the env's ``max_episode_steps``, else 1000.
     backend, n_workers, engine:
         As for :func:`msviper_gym.rollouts.collect`.
-    env_info, record, info_keys:
+    env_info, record, info_keys, episode_info:
         As for :func:`evaluate_trials`.
     """
     if seeds is not None:
@@ -415,12 +450,14 @@ def evaluate(
         n_workers=n_workers,
         record=record,
         info_keys=info_keys,
+        episode_info=episode_info,
     )
     result.info = {
         "scenario": scenario,
         "seed": seeds[0],
         "max_steps": result.info["max_steps"][scenario],
         "actor": result.info["actor"],
+        **({"episode_info": result.info["episode_info"]} if "episode_info" in result.info else {}),
     }
     return result
 

@@ -29,7 +29,11 @@ Per episode (:func:`episode_metrics`, from the authors' public env) and over epi
   i.e. a run of at least ``STALL_SECONDS / dt`` consecutive steps whose linear speed is below
   :data:`STALL_DEAD_BAND` x v_max (the action table's linear fractions); an episode stalls
   when it has such a run, whatever its outcome;
-* **episode time**: steps × ``dt`` (seconds) when the env has ``dt``, else steps.
+* **episode time**: steps × ``dt`` (seconds) when the env has ``dt``, else steps;
+* **per-episode info** (:func:`episode_info_values`): an ``info`` entry that measures the
+  whole episode so far (an env declares such keys in ``metadata["episode_info_keys"]``, e.g.
+  FindFollow-v0's ``following_share``) goes in the row as its value at the episode's last step
+  and in the summary as ``mean_<key>``, the mean over the episodes that reported it.
 
 Why the reversal rule. The 5-action sign rule (:func:`oscillation_mask`, the authors' public
 env) counts any two-and-two change of turn sign, so gentle corrections (ω = ±0.4 ω_max =
@@ -100,6 +104,7 @@ __all__ = [
     "VibrationFeatures",
     "angular_fractions",
     "efficiency",
+    "episode_info_values",
     "episode_metrics",
     "episode_vibration",
     "freezing_rate",
@@ -304,14 +309,28 @@ def linear_fractions(action_table: Any) -> NDArray[np.float64] | None:
     return arr[:, 0]
 
 
+def episode_info_values(episode: Episode, keys: Sequence[str]) -> dict[str, float | None]:
+    """The per-episode ``info`` entries ``keys`` of a recorded episode: each key's value at
+    the last step that reported it (``episode.extra["info"][key]``, recorded by the runner's
+    ``info_keys``) as a float; ``None`` where no step reported it or it was not recorded."""
+    recorded = episode.extra.get("info", {})
+    out: dict[str, float | None] = {}
+    for key in keys:
+        values = [v for v in recorded.get(key, ()) if v is not None]
+        out[key] = float(np.asarray(values[-1]).reshape(-1)[-1]) if values else None
+    return out
+
+
 def episode_metrics(
     episode: Episode,
     angular: NDArray[np.float64] | None = None,
     linear: NDArray[np.float64] | None = None,
+    episode_info: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Metrics of one recorded episode (see the module docstring); ``angular`` and ``linear``
     are per action id (:func:`angular_fractions`, :func:`linear_fractions`; the stall needs
-    ``linear`` and the episode's ``dt``)."""
+    ``linear`` and the episode's ``dt``); ``episode_info`` names per-episode ``info`` entries
+    to add to the row (:func:`episode_info_values`)."""
     n = episode.length
     success = bool(episode.success) if episode.success is not None else None
     collision = bool(episode.collision) if episode.collision is not None else None
@@ -355,6 +374,7 @@ def episode_metrics(
     omega = episode.omega if episode.omega is not None else turns
     if omega is not None and len(omega) >= 2:
         out["mean_abs_delta_omega"] = float(np.abs(np.diff(omega)).mean())
+    out.update(episode_info_values(episode, episode_info))
     return out
 
 
@@ -363,9 +383,13 @@ def _rate(values: list[Any]) -> float | None:
     return float(np.mean(known)) if known else None
 
 
-def summarize(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
+def summarize(
+    per_episode: list[dict[str, Any]], episode_info: Sequence[str] = ()
+) -> dict[str, Any]:
     """Summary metrics over per-episode rows (rates are ``None`` when no episode reported the
-    flag)."""
+    flag); for each per-episode ``info`` key of ``episode_info`` (a row entry, see
+    :func:`episode_info_values`), ``mean_<key>``: its mean over the rows that have a value,
+    ``None`` when none has."""
     if not per_episode:
         return {"n_episodes": 0}
     lengths = np.array([e["length"] for e in per_episode], dtype=np.float64)
@@ -397,7 +421,19 @@ def summarize(per_episode: list[dict[str, Any]]) -> dict[str, Any]:
         ),
         "mean_abs_delta_omega": float(np.mean(domega)) if domega else None,
         **_reversal_and_stall(per_episode, float(lengths.sum())),
+        **_episode_info_means(per_episode, episode_info),
     }
+
+
+def _episode_info_means(
+    per_episode: list[dict[str, Any]], keys: Sequence[str]
+) -> dict[str, float | None]:
+    """``mean_<key>`` of each per-episode info key over the rows that have a value."""
+    out: dict[str, float | None] = {}
+    for key in keys:
+        values = [e[key] for e in per_episode if e.get(key) is not None]
+        out[f"mean_{key}"] = float(np.mean(values)) if values else None
+    return out
 
 
 def _reversal_and_stall(per_episode: list[dict[str, Any]], total: float) -> dict[str, Any]:

@@ -10,6 +10,8 @@ synthetic env of the plugin tests.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -489,3 +491,74 @@ def test_bad_requests_are_named() -> None:
     info = probe_env(make_env, "a")  # a given cap needs no horizon of an unprobed scenario
     assert evaluate_trials(tree, make_env, trials_of("b", [1]), max_steps=4,
                            env_info=info).episodes[0]["length"] <= 4
+
+
+# ---------------------------------------------------------------------------- per-episode info
+class TurningCorridor(Corridor):
+    """The corridor, declaring a per-episode info entry: the share of its steps spent turning
+    (reported from the second step on, so the row takes the last value that was reported)."""
+
+    metadata: ClassVar[dict] = {"render_modes": [], "episode_info_keys": ("turn_share",)}
+
+    def reset(self, *, seed=None, options=None):
+        self.turns = 0
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.turns += STANDARD_ACTIONS.fractions[int(action)][1] != 0
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.t >= 2:
+            info["turn_share"] = self.turns / self.t
+        return obs, reward, terminated, truncated, info
+
+
+def make_turning(scenario, seed):
+    return TurningCorridor()
+
+
+def test_declared_episode_info_is_kept_per_episode_and_averaged() -> None:
+    from msviper_gym.evaluation import declared_episode_info
+
+    assert declared_episode_info(make_turning) == ("turn_share",)
+    assert declared_episode_info(make_corridor) == ()
+    # zigzag turns every step (share 1), a right turn then forward ... (policy by time)
+    res = evaluate(zigzag, make_turning, None, 3, seed=0)
+    assert [row["turn_share"] for row in res.episodes] == [1.0, 1.0, 1.0]
+    assert res.summary["mean_turn_share"] == 1.0 and res.info["episode_info"] == ["turn_share"]
+    assert len(res.recordings[0].extra["info"]["turn_share"]) == res.recordings[0].length
+
+    def turn_twice(obs):
+        return np.where(obs[:, 1] < 2, 1, 2)  # turn at t = 0, 1, then forward
+
+    mixed = evaluate(turn_twice, make_turning, None, 2, seed=0)
+    for row in mixed.episodes:  # forward at 0.25/step reaches 10 in well under 20 steps
+        assert row["turn_share"] == pytest.approx(2 / row["length"])
+    assert mixed.summary["mean_turn_share"] == pytest.approx(
+        np.mean([2 / row["length"] for row in mixed.episodes])
+    )
+    assert mixed.by_scenario()[None]["mean_turn_share"] == mixed.summary["mean_turn_share"]
+    # an env that declares nothing: rows and summary as before; asked explicitly: None
+    plain = evaluate(zigzag, make_corridor, None, 2, seed=0)
+    assert "turn_share" not in plain.episodes[0] and "mean_turn_share" not in plain.summary
+    asked = evaluate(zigzag, make_corridor, None, 2, seed=0, episode_info=("turn_share",))
+    assert asked.episodes[0]["turn_share"] is None and asked.summary["mean_turn_share"] is None
+    assert {k: v for k, v in asked.episodes[0].items() if k != "turn_share"} == plain.episodes[0]
+    one_step = evaluate(constant(3), make_turning, None, 1, seed=0, max_steps=1)
+    assert one_step.episodes[0]["turn_share"] is None  # never reported
+
+
+def test_findfollow_rows_carry_the_following_share() -> None:
+    def make_ff(scenario, seed):
+        return gym.make("MSViper/FindFollow-v0", scenario=scenario)
+
+    res = evaluate(constant(0), make_ff, "follow", 2, seed=3, max_steps=40)
+    for row, ep in zip(res.episodes, res.recordings, strict=True):
+        env = make_ff("follow", 0)
+        env.reset(seed=row["seed"])
+        for action in ep.actions:
+            *_, info = env.step(int(action))
+        assert row["following_share"] == info["following_share"]
+        assert 0.0 <= row["following_share"] <= 1.0
+    assert res.summary["mean_following_share"] == pytest.approx(
+        np.mean([row["following_share"] for row in res.episodes])
+    )

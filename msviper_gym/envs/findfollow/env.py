@@ -144,7 +144,13 @@ class FindFollowEnv(gym.Env[dict[str, Any], np.int64]):
     * v0: initial version.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": RENDER_MODES, "render_fps": 10}
+    #: ``episode_info_keys``: the info entries that measure the whole episode so far (the
+    #: evaluation runner keeps their last value per episode and their mean).
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": RENDER_MODES,
+        "render_fps": 10,
+        "episode_info_keys": ("following_share",),
+    }
 
     def __init__(
         self,
