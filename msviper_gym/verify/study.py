@@ -42,6 +42,7 @@ import numpy as np
 
 from msviper_gym.tree import DecisionTree
 from msviper_gym.verify import compile_for_tree, load_spec, verify
+from msviper_gym.verify.compile import region_mask
 from msviper_gym.verify.repair import repair_tree
 from msviper_gym.verify.robustness import certify_states, plot_robustness
 
@@ -268,8 +269,13 @@ def run_study(
                 s2 = certify_states(repaired[k], X)
                 summaries[f"{label} {r['method']} (repaired)"] = s2
                 robust[f"{group}/{r['tree']} (repaired)"] = s2.to_dict()
+        cspec = compile_for_tree(_open(root, source["file"]), spec,
+                                 actions=action_table(source["action_set"]))
         meta.append({"group": group, "n": int(X.shape[0]), "source_tree": source["tree"],
-                     "episodes": robustness_episodes})
+                     "episodes": robustness_episodes,
+                     "in_region": {cp.name: float(region_mask(cp, cspec.domain,
+                                                              X.astype(np.float64)).mean())
+                                   for cp in cspec.properties}})
     for m in meta:  # one plot per expert: its seed-0 trees, and the source tree repaired
         label = _label(m["group"])
         picked = {k: v for k, v in summaries.items() if k.startswith(label + " ")
@@ -367,6 +373,28 @@ def _cell(q: dict[str, Any]) -> str:
 def _mean(xs: Sequence[float | None]) -> float | None:
     v = [x for x in xs if x is not None]
     return float(np.mean(v)) if v else None
+
+
+def _forward_is_fast(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Labels of the reports whose action set has no reduced-speed forward action."""
+    from msviper_gym.actions import action_table
+    from msviper_gym.verify.compile import action_set
+
+    out = []
+    for g in _groups(list(rows)):
+        table = action_table(next(r["action_set"] for r in rows if r["group"] == g))
+        if np.array_equal(action_set("forward", table, table.n),
+                          action_set("fast", table, table.n)):
+            out.append(_label(g))
+    return out
+
+
+def _visits(res: dict[str, Any], prop: str) -> str:
+    """The share of the robustness states inside ``prop``'s region, per report ('' if none)."""
+    meta = res.get("robustness", {}).get("_states") or []
+    parts = [f"{100 * m['in_region'][prop]:.1f}% ({_label(m['group'])})" for m in meta
+             if prop in m.get("in_region", {})]
+    return " and ".join(parts)
 
 
 def _range(xs: Sequence[int]) -> str:
@@ -556,6 +584,26 @@ def _findings(res: dict[str, Any], props: list[str], short: dict[str, str]) -> l
                      f"{', ...' if len(bad) > 6 else ''} ({_range(viol)} "
                      f"leaf{'' if max(viol) == 1 else 'ves'} each).")
         out.append(line)
+        tests = [r["properties"][p].get("nodes_testing_region") for r in bad]
+        if bad and None not in tests and max(tests) <= 0.05 * max(r["nodes"] for r in bad):
+            out.append(
+                f"  The features its region bounds are tested by {_range(tests)} of a tree's "
+                f"inner nodes ({sum(t == 0 for t in tests)} of the {len(bad)} trees never test "
+                "them), so nearly every leaf's box reaches into the region and keeps the action "
+                "it has elsewhere: the distilled trees spend no capacity on these states"
+                + (f" ({visits} of the states the seed-0 MSVIPER trees visit in the robustness "
+                   "episodes lie in the region)"
+                   if (visits := _visits(res, p)) else "")
+                + "; an obstacle this close ahead is a collision within two full-speed steps."
+            )
+    same = _forward_is_fast(rows)
+    if same:
+        out.append(
+            f"- In the {', '.join(same)} set every forward action is at full speed, so "
+            "there \"never fast\" forbids all forward motion: P2 is P1 on a larger region "
+            "(the same leaves violate both), and its repair leaves the tree only stop and "
+            "turning on the spot there."
+        )
     rep = [r for r in rows if "repair" in r]
     if rep:
         ratio = [r["repair"]["n_plus"] / max(r["nodes"], 1) for r in rep]
