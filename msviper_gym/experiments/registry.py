@@ -97,6 +97,17 @@ EXPERIMENTS: dict[str, Experiment] = {
             "oscillation (doorway) before and after the fix on held-out seeds, with n_s, "
             "N1, N2, N+, e_O, e_R and success/collision.",
         ),
+        Experiment(
+            "table3",
+            "msviper_gym.experiments.table3",
+            "Table3Config",
+            "run_table3",
+            "Table III: vibration and oscillation fixed in a Terrain tree, before/after",
+            "Table III on trees MSVIPER distils from the Terrain expert (n_s = 10,000): both "
+            "vibration fixes and the oscillation fix, options chosen on detection seeds, V_b "
+            "and the oscillation measures before/after on held-out seeds with N1, N2, N+, e_O, "
+            "e_R, success and time to goal, beside the paper's numbers.",
+        ),
     )
 }
 
