@@ -10,10 +10,11 @@ import numpy as np
 from gymnasium import spaces
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.envs._options import check_options, check_render_size
 from msviper_gym.envs.findfollow.generator import WarehouseLayout
 from msviper_gym.envs.findfollow.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.findfollow.sim import FindFollowSimulation
-from msviper_gym.envs.indoor.env import RENDER_MODES, check_options, check_render_size
+from msviper_gym.envs.indoor.env import RENDER_MODES
 from msviper_gym.envs.indoor.sim import check_action
 from msviper_gym.envs.indoor.world import WorldLayout
 from msviper_gym.errors import unknown_name_message

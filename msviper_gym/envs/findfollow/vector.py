@@ -11,9 +11,10 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.envs._options import check_render_size
 from msviper_gym.envs.findfollow.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.findfollow.sim import FindFollowSimulation
-from msviper_gym.envs.indoor.env import RENDER_MODES, check_render_size
+from msviper_gym.envs.indoor.env import RENDER_MODES
 from msviper_gym.envs.indoor.vector import IndoorVectorEnv, VectorArgumentError
 from msviper_gym.errors import unknown_name_message
 from msviper_gym.sensors import LidarSpec

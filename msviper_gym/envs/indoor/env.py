@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar, SupportsFloat
 
@@ -11,54 +10,31 @@ import numpy as np
 from gymnasium import spaces
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.envs._options import (
+    InvalidOptionsError,
+    RenderSizeError,
+    check_options,
+    check_render_size,
+)
 from msviper_gym.envs.indoor.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.indoor.sim import IndoorSimulation, check_action
 from msviper_gym.envs.indoor.world import WorldLayout
-from msviper_gym.errors import MsviperError, UnknownOptionError, short_repr, unknown_name_message
+from msviper_gym.errors import UnknownOptionError, unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
-__all__ = ["IndoorEnv"]
+# The option checks are shared by the families (``msviper_gym.envs._options``); they stay
+# importable from here.
+__all__ = [
+    "IndoorEnv",
+    "InvalidOptionsError",
+    "RenderSizeError",
+    "UnknownOptionError",
+    "check_options",
+    "check_render_size",
+]
 
 RENDER_MODES = ["human", "rgb_array"]
 _RESET_OPTIONS = ("scenario", "layout")
-
-
-class InvalidOptionsError(MsviperError, TypeError):
-    """``reset(options=...)`` that is not a dict."""
-
-
-class RenderSizeError(MsviperError, ValueError):
-    """A ``render_size`` that is not a positive number of pixels."""
-
-
-def check_render_size(render_size: Any) -> int:
-    """Return ``render_size`` as an ``int`` after refusing anything but a positive integer."""
-    if isinstance(render_size, bool) or not isinstance(render_size, int | np.integer):
-        raise RenderSizeError(
-            f"render_size must be a positive integer (pixels), got {short_repr(render_size)}"
-        )
-    if not 16 <= int(render_size) <= 8192:
-        raise RenderSizeError(
-            f"render_size must be between 16 and 8192 pixels, got {int(render_size)}"
-        )
-    return int(render_size)
-
-
-def check_options(options: dict[str, Any] | None, valid: tuple[str, ...]) -> dict[str, Any]:
-    """Return ``options`` (``{}`` for None) after rejecting a non-dict and unknown keys."""
-    if options is None:
-        return {}
-    if not isinstance(options, Mapping):
-        raise InvalidOptionsError(
-            f"reset options must be a dict such as {{'scenario': 'crowd'}}, got "
-            f"{short_repr(options)} ({type(options).__name__}); valid keys: {list(valid)}"
-        )
-    for key in options:
-        if key not in valid:
-            raise UnknownOptionError(
-                unknown_name_message("reset option", key, valid, expected="some of")
-            )
-    return options
 
 
 class IndoorEnv(gym.Env[dict[str, Any], np.int64]):

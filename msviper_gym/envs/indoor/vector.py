@@ -13,7 +13,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from msviper_gym.actions import ActionTable
-from msviper_gym.envs.indoor.env import RENDER_MODES, check_options, check_render_size
+from msviper_gym.envs._options import check_options, check_render_size
+from msviper_gym.envs.indoor.env import RENDER_MODES
 from msviper_gym.envs.indoor.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.indoor.sim import IndoorSimulation, check_actions
 from msviper_gym.errors import MsviperError, unknown_name_message

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, ClassVar, SupportsFloat
@@ -15,10 +14,11 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from msviper_gym.actions import EXPANDED_ACTIONS, STOP_ACTION, ActionTable
+from msviper_gym.envs._options import check_options
 from msviper_gym.envs.terrain.heightfield import Heightfield, sample_goal, sample_heightfield
 from msviper_gym.envs.terrain.physics import HuskyState, HuskyWorld
 from msviper_gym.envs.terrain.scenarios import ScenarioSet, load_scenarios
-from msviper_gym.errors import MsviperError, UnknownOptionError, short_repr, unknown_name_message
+from msviper_gym.errors import MsviperError, short_repr, unknown_name_message
 from msviper_gym.layout import Feature, FeatureLayout
 from msviper_gym.sensors import GridSpec, LidarSpec
 
@@ -314,17 +314,9 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Start an episode: draw a terrain and a goal of the current scenario, place the robot."""
         super().reset(seed=seed)
-        if options is not None:
-            if not isinstance(options, Mapping):
-                raise TerrainOptionsError(
-                    f"reset options must be a dict such as {{'scenario': 'bumps'}}, got "
-                    f"{short_repr(options)} ({type(options).__name__}); valid keys: {list(_RESET_OPTIONS)}"
-                )
-            for key in options:
-                if key not in _RESET_OPTIONS:
-                    raise UnknownOptionError(unknown_name_message("reset option", key, _RESET_OPTIONS, expected="some of"))
-            if options.get("scenario") is not None:
-                self._scenario = self.scenarios.get(options["scenario"]).name
+        opts = check_options(options, _RESET_OPTIONS, example="{'scenario': 'bumps'}", error=TerrainOptionsError)
+        if opts.get("scenario") is not None:
+            self._scenario = self.scenarios.get(opts["scenario"]).name
         if self._broken:  # NaN may poison Bullet's broadphase: start from a fresh client
             self.world.close()
             self.world = HuskyWorld(self.scenarios.robot, self._physics)
