@@ -389,6 +389,13 @@ def _forward_is_fast(rows: Sequence[dict[str, Any]]) -> list[str]:
     return out
 
 
+def _visit_share(res: dict[str, Any], prop: str) -> float:
+    """The smallest share, over the reports, of the robustness states inside ``prop``'s region."""
+    meta = res.get("robustness", {}).get("_states") or []
+    shares = [m["in_region"][prop] for m in meta if prop in m.get("in_region", {})]
+    return min(shares) if shares else 0.0
+
+
 def _visits(res: dict[str, Any], prop: str) -> str:
     """The share of the robustness states inside ``prop``'s region, per report ('' if none)."""
     meta = res.get("robustness", {}).get("_states") or []
@@ -595,6 +602,13 @@ def _findings(res: dict[str, Any], props: list[str], short: dict[str, str]) -> l
                    "episodes lie in the region)"
                    if (visits := _visits(res, p)) else "")
                 + "; an obstacle this close ahead is a collision within two full-speed steps."
+            )
+        elif bad and _visit_share(res, p) >= 0.1 and (visits := _visits(res, p)):
+            out.append(
+                f"  Its region is no rare corner: {visits} of the states the seed-0 MSVIPER "
+                "trees visit in the robustness episodes lie in it, and the trees test its "
+                f"features at {_range(tests)} inner nodes; they do give the forbidden actions "
+                "there, as distilled."
             )
     same = _forward_is_fast(rows)
     if same:
