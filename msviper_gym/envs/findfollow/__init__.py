@@ -21,6 +21,13 @@ from typing import Any
 
 import gymnasium as gym
 
+from msviper_gym.envs._navigation import (
+    OBSERVATION_MODES,
+    UnknownObservationModeError,
+    check_observation_mode,
+    with_observation,
+    with_vector_observation,
+)
 from msviper_gym.envs.findfollow.env import FindFollowEnv
 from msviper_gym.envs.findfollow.generator import GenerationError, WarehouseLayout, sample_layout
 from msviper_gym.envs.findfollow.scenarios import (
@@ -33,7 +40,6 @@ from msviper_gym.envs.findfollow.scenarios import (
 )
 from msviper_gym.envs.findfollow.sim import GOAL_SOURCES
 from msviper_gym.envs.findfollow.vector import FindFollowVectorEnv
-from msviper_gym.envs.indoor import OBSERVATION_MODES, UnknownObservationModeError, _check_mode
 
 __all__ = [
     "GOAL_SOURCES",
@@ -65,13 +71,8 @@ def make_findfollow_env(
     ``feature_layout`` as ``MSViper/Indoor-v0``); ``"raw"`` keeps the ``Dict``.
     ``feature_kwargs`` go to the wrapper, ``kwargs`` to :class:`FindFollowEnv`.
     """
-    _check_mode(observation)
-    env: gym.Env = FindFollowEnv(**kwargs)
-    if observation == "features":
-        from msviper_gym.wrappers import NavigationFeatureObservation
-
-        env = NavigationFeatureObservation(env, **(feature_kwargs or {}))
-    return env
+    check_observation_mode(observation)
+    return with_observation(FindFollowEnv(**kwargs), observation, feature_kwargs)
 
 
 def make_findfollow_vector_env(
@@ -81,10 +82,5 @@ def make_findfollow_vector_env(
     **kwargs: Any,
 ) -> gym.vector.VectorEnv:
     """Create a :class:`FindFollowVectorEnv` of ``num_envs``, by default with 213 features each."""
-    _check_mode(observation)
-    env: gym.vector.VectorEnv = FindFollowVectorEnv(num_envs, **kwargs)
-    if observation == "features":
-        from msviper_gym.wrappers import NavigationFeatureVectorObservation
-
-        env = NavigationFeatureVectorObservation(env, **(feature_kwargs or {}))
-    return env
+    check_observation_mode(observation)
+    return with_vector_observation(FindFollowVectorEnv(num_envs, **kwargs), observation, feature_kwargs)

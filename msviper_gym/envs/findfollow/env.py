@@ -3,21 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.envs._navigation import RENDER_MODES, NavigationEnv, check_render_mode
 from msviper_gym.envs._options import check_options, check_render_size
 from msviper_gym.envs.findfollow.generator import WarehouseLayout
 from msviper_gym.envs.findfollow.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.findfollow.sim import FindFollowSimulation
-from msviper_gym.envs.indoor.env import RENDER_MODES
-from msviper_gym.envs.indoor.sim import check_action
-from msviper_gym.envs.indoor.world import WorldLayout
-from msviper_gym.errors import unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
 __all__ = ["FindFollowEnv"]
@@ -25,7 +21,7 @@ __all__ = ["FindFollowEnv"]
 _RESET_OPTIONS = ("scenario", "layout")
 
 
-class FindFollowEnv(gym.Env[dict[str, Any], np.int64]):
+class FindFollowEnv(NavigationEnv):
     """Find and follow: leave the start room, find a walking person, follow them.
 
     ## Description
@@ -164,8 +160,7 @@ class FindFollowEnv(gym.Env[dict[str, Any], np.int64]):
         render_size: int = 480,
         render_beams: bool = False,
     ) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(unknown_name_message("render_mode", render_mode, [None, *RENDER_MODES]))
+        check_render_mode(render_mode)
         self.scenarios: ScenarioSet = load_scenarios(scenario_file)
         self.sim = FindFollowSimulation(
             1, self.scenarios, scenario, action_set=action_set, max_episode_steps=max_episode_steps
@@ -182,32 +177,9 @@ class FindFollowEnv(gym.Env[dict[str, Any], np.int64]):
         self._started = False
 
     @property
-    def dt(self) -> float:
-        """Simulated seconds per step (the robot's control period)."""
-        return float(self.robot.dt)
-
-    @property
-    def scenario(self) -> str:
-        """The scenario (stage) of the current (or next) episode."""
-        return self.sim.scenario_names[0]
-
-    @property
     def layout(self) -> WarehouseLayout | None:
         """The warehouse of the current episode (rooms, doors; its world as drawn at reset)."""
         return self.sim.layouts[0]
-
-    @property
-    def world(self) -> WorldLayout:
-        """A snapshot of the current world (robot, goal, walls, shelves, boxes, people)."""
-        return self.sim.world.layout(0)
-
-    def _obs(self) -> dict[str, Any]:
-        sim = self.sim
-        return {
-            "goal": sim.goal_obs[0].copy(),
-            "prev_action": np.int64(sim.prev_action[0]),
-            "scan": sim.scan[0].copy(),
-        }
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -228,37 +200,10 @@ class FindFollowEnv(gym.Env[dict[str, Any], np.int64]):
             self.render()
         return self._obs(), self.sim.info(0)
 
-    def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Execute one motion primitive for ``dt`` (0.1 s)."""
-        if not self._started:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        self._action[0] = check_action(action, self.action_table.n, self.action_table.name)
-        reward, terminated, truncated = self.sim.step(self._action)
-        if self.render_mode == "human":
-            self.render()
-        return self._obs(), float(reward[0]), bool(terminated[0]), bool(truncated[0]), self.sim.info(0)
+    def _advance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.sim.step(self._action)
 
-    def render(self) -> np.ndarray | None:
-        """An RGB frame (``"rgb_array"``) or a window update (``"human"``)."""
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render_mode; pass render_mode='rgb_array' or 'human' "
-                "to FindFollowEnv (or gym.make)."
-            )
-            return None
+    def _render_frame(self) -> np.ndarray:
         from msviper_gym.envs.findfollow.render import render_frame
-        from msviper_gym.envs.indoor.render import show_frame
 
-        frame = render_frame(self.sim, 0, **self._render_options)
-        if self.render_mode == "rgb_array":
-            return frame
-        self._viewer = show_frame(self._viewer, frame, self.metadata["render_fps"])
-        return None
-
-    def close(self) -> None:
-        """Close the pygame window, if any."""
-        if self._viewer is not None:
-            from msviper_gym.envs.indoor.render import close_viewer
-
-            close_viewer(self._viewer)
-            self._viewer = None
+        return render_frame(self.sim, 0, **self._render_options)

@@ -11,12 +11,11 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.envs._navigation import RENDER_MODES, check_render_mode
 from msviper_gym.envs._options import check_render_size
 from msviper_gym.envs.findfollow.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.findfollow.sim import FindFollowSimulation
-from msviper_gym.envs.indoor.env import RENDER_MODES
 from msviper_gym.envs.indoor.vector import IndoorVectorEnv, VectorArgumentError
-from msviper_gym.errors import unknown_name_message
 from msviper_gym.sensors import LidarSpec
 
 __all__ = ["FindFollowVectorEnv"]
@@ -83,8 +82,7 @@ class FindFollowVectorEnv(IndoorVectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise VectorArgumentError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(unknown_name_message("render_mode", render_mode, [None, *RENDER_MODES]))
+        check_render_mode(render_mode)
         self.num_envs = int(num_envs)
         self.scenarios: ScenarioSet = load_scenarios(scenario_file)  # type: ignore[assignment]
         self.sim = FindFollowSimulation(  # type: ignore[assignment]

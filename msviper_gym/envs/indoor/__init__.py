@@ -23,6 +23,13 @@ from typing import Any
 
 import gymnasium as gym
 
+from msviper_gym.envs._navigation import (
+    OBSERVATION_MODES,
+    UnknownObservationModeError,
+    check_observation_mode,
+    with_observation,
+    with_vector_observation,
+)
 from msviper_gym.envs.indoor.env import IndoorEnv
 from msviper_gym.envs.indoor.generator import sample_layout
 from msviper_gym.envs.indoor.scenarios import (
@@ -34,7 +41,6 @@ from msviper_gym.envs.indoor.scenarios import (
 )
 from msviper_gym.envs.indoor.vector import IndoorVectorEnv
 from msviper_gym.envs.indoor.world import WorldLayout
-from msviper_gym.errors import MsviperError, unknown_name_message
 
 __all__ = [
     "OBSERVATION_MODES",
@@ -52,20 +58,6 @@ __all__ = [
     "sample_layout",
 ]
 
-OBSERVATION_MODES = ("features", "raw")
-
-
-class UnknownObservationModeError(MsviperError, ValueError):
-    """An ``observation=`` value other than ``"features"`` or ``"raw"``."""
-
-
-def _check_mode(observation: str) -> None:
-    if observation not in OBSERVATION_MODES:
-        raise UnknownObservationModeError(
-            unknown_name_message("observation mode", observation, OBSERVATION_MODES)
-        )
-
-
 def make_indoor_env(
     observation: str = "features", feature_kwargs: dict[str, Any] | None = None, **kwargs: Any
 ) -> gym.Env:
@@ -82,13 +74,8 @@ def make_indoor_env(
     **kwargs:
         Arguments of :class:`IndoorEnv` (``scenario``, ``action_set``, ``render_mode``, ...).
     """
-    _check_mode(observation)
-    env: gym.Env = IndoorEnv(**kwargs)
-    if observation == "features":
-        from msviper_gym.wrappers import NavigationFeatureObservation
-
-        env = NavigationFeatureObservation(env, **(feature_kwargs or {}))
-    return env
+    check_observation_mode(observation)
+    return with_observation(IndoorEnv(**kwargs), observation, feature_kwargs)
 
 
 def make_indoor_vector_env(
@@ -103,10 +90,5 @@ def make_indoor_vector_env(
     :class:`~msviper_gym.wrappers.NavigationFeatureVectorObservation` (the same features as
     :func:`make_indoor_env` gives each single env); ``"raw"`` keeps the batched ``Dict``.
     """
-    _check_mode(observation)
-    env: gym.vector.VectorEnv = IndoorVectorEnv(num_envs, **kwargs)
-    if observation == "features":
-        from msviper_gym.wrappers import NavigationFeatureVectorObservation
-
-        env = NavigationFeatureVectorObservation(env, **(feature_kwargs or {}))
-    return env
+    check_observation_mode(observation)
+    return with_vector_observation(IndoorVectorEnv(num_envs, **kwargs), observation, feature_kwargs)

@@ -13,11 +13,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from msviper_gym.actions import ActionTable
+from msviper_gym.envs._navigation import RENDER_MODES, check_render_mode
 from msviper_gym.envs._options import check_options, check_render_size
-from msviper_gym.envs.indoor.env import RENDER_MODES
 from msviper_gym.envs.indoor.scenarios import ScenarioSet, load_scenarios
 from msviper_gym.envs.indoor.sim import IndoorSimulation, check_actions
-from msviper_gym.errors import MsviperError, unknown_name_message
+from msviper_gym.errors import MsviperError
 from msviper_gym.sensors import LidarSpec
 
 __all__ = ["IndoorVectorEnv"]
@@ -100,8 +100,7 @@ class IndoorVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise VectorArgumentError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(unknown_name_message("render_mode", render_mode, [None, *RENDER_MODES]))
+        check_render_mode(render_mode)
         self.num_envs = int(num_envs)
         self.scenarios: ScenarioSet = load_scenarios(scenario_file)
         self.sim = IndoorSimulation(
