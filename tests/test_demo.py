@@ -11,6 +11,7 @@ from PIL import Image
 
 from msviper_gym.errors import MsviperError
 from msviper_gym.experiments.demo import (
+    FIX_OPTIONS,
     PIPELINE,
     QUICK_BUDGET,
     TEST_SEED_BASE,
@@ -88,7 +89,9 @@ def assert_png(path: Path) -> None:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> DemoRun:
     out = tmp_path_factory.mktemp("demo") / "report"
-    config = DemoConfig.quick_budget(out=str(out), seeds=(3,))
+    # fix_always: the fix path runs whatever the detection episodes show (the "nothing to
+    # fix" path has its own test below)
+    config = DemoConfig.quick_budget(out=str(out), seeds=(3,), fix_always=True)
     return run_demo(config, expert=steering_expert(), command="msviper demo --quick", verbose=False)
 
 
@@ -111,9 +114,14 @@ def test_every_artefact_is_written(run: DemoRun) -> None:
         expected.append(f"trajectories/{name}.png")
     for name in trees:
         expected += [f"trees/{name}.txt", f"trees/{name}.dot", f"trees/{name}.json"]
-    expected += ["fix/freezing.json", "fix/freezing.md", "fix/msviper_fixed.dot", "fix/before.png"]
+    if run.fix is not None:
+        expected += ["fix/freezing.json", "fix/freezing.md", "fix/msviper_fixed.dot",
+                     "fix/before.png"]
     if fixed:
         expected += ["fix/after.png", "fix/before_after.png"]
+    if run.verification.get("report") is not None:
+        expected += ["verify/witness.png", "verify/verification.json"]
+        expected += [f"verify/msviper_repaired.{ext}" for ext in ("txt", "dot", "json")]
     for rel in expected:
         assert (out / rel).is_file(), rel
     assert sorted(run.files.values()) == sorted(expected)
@@ -244,6 +252,7 @@ def test_the_pipeline_is_a_list_of_named_steps() -> None:
         "distil SSVIPER",
         "distil MSVIPER",
         "detect and fix",
+        "verify and repair",
         "evaluate",
         "render trajectories",
         "write report",
@@ -331,14 +340,119 @@ def test_the_fix_step_edits_a_copy_and_reports_before_and_after(run: DemoRun) ->
     assert "## Detect and fix: freezing in `blockade`" in readme
     _, rows = next(t for t in tables(readme) if t[0] == ["metric", "before", "after"])
     by_metric = {r[0]: r[1:] for r in rows}
-    for label, key in (("freezing", "freezing_rate"), ("success", "success_rate")):
+    for label, key in (("freezing (paper's count)", "freezing_rate"),
+                       ("stalled (no translation for 3 s)", "stall_rate"),
+                       ("success", "success_rate")):
         before, after = (number(v) for v in by_metric[label])
         assert before == pytest.approx(100 * fix.before[key], abs=0.05)
         assert after == pytest.approx(100 * fix.after[key], abs=0.05)
     assert f"N+ = {fix.modification.n_plus} of N1 = {original.n_nodes}" in readme
     fix_seeds = set(range(fix.evaluation_seeds[0], fix.evaluation_seeds[-1] + 1))
     test_seeds = set(held_out_seeds(run.config.seed, run.config.n_test_episodes))
-    assert not fix_seeds & test_seeds
+    d0, d1 = run.fix_plan["detection_seeds"]
+    assert not fix_seeds & test_seeds and not fix_seeds & set(range(d0, d1 + 1))
+    # the expanded env: Table II's options (slow turns, every zero-linear action stops)
+    assert fix.options == FIX_OPTIONS and run.fix_plan["applied"]
+    assert "stalled (no translation for 3 s)" in readme
+
+
+def _tree_policy(tree: DecisionTree, run: DemoRun) -> PolicyEntry:
+    from msviper_gym.policy import TreePolicy
+
+    return PolicyEntry("msviper", "MSVIPER", TreePolicy.from_tree(tree, run.policies["msviper"]
+                                                                  .policy), tree=tree)
+
+
+def test_a_tree_that_never_freezes_is_not_fixed_and_the_report_says_so(run, tmp_path) -> None:
+    from msviper_gym.experiments.demo import detect_and_fix, prepare
+    from msviper_gym.experiments.demo_report import _fix_section
+
+    # every leaf drives straight ahead: the detector may flag stop leaves, but the tree
+    # never stops, so it neither freezes nor stalls in the detection episodes
+    tree = run.policies["msviper"].tree.copy()
+    for leaf in np.flatnonzero(tree.is_leaf):
+        tree.set_leaf_action(int(leaf), 2)
+    new = prepare(DemoConfig.quick_budget(out=str(tmp_path / "r"), seeds=(3,)),
+                  expert=steering_expert(), verbose=False)
+    new.actions, new.make_env = run.actions, run.make_env
+    new.policies["msviper"] = _tree_policy(tree, run)
+    detect_and_fix(new)
+    plan = new.fix_plan
+    assert plan["detection"]["freezing_rate"] == 0 and plan["detection"]["stall_rate"] == 0
+    assert not plan["froze"] and not plan["applied"]
+    assert new.fix is None and "msviper_fixed" not in new.policies
+    text = "\n".join(_fix_section(new))
+    assert "**Nothing to fix: the fix is not applied.**" in text
+    assert f"flags **{plan['findings']} leaves**" in text
+
+
+def test_fix_options_follow_the_env_action_set() -> None:
+    from msviper_gym.actions import EXPANDED_ACTIONS, STANDARD_ACTIONS
+    from msviper_gym.experiments.demo import fix_options
+
+    options, why = fix_options(EXPANDED_ACTIONS)
+    assert options == FIX_OPTIONS == {"stop_actions": [1, 3, 5, 7, 8], "rule": "forced",
+                                      "right_action": 11, "left_action": 12}
+    assert "drive forward" in why
+    # the 6-action set has no slow turns: the paper's default rule, every id valid there
+    options, why = fix_options(STANDARD_ACTIONS)
+    assert options == {} and "paper's default rule" in why
+
+
+def test_manifest_env_kwargs(tmp_path) -> None:
+    from msviper_gym.experiments.demo import manifest_env_kwargs
+
+    path = tmp_path / "manifest.json"
+    assert manifest_env_kwargs({"env_kwargs": {"action_set": "standard"}}, path) == {
+        "action_set": "standard"}
+    assert manifest_env_kwargs({"env_kwargs": {}}, path) == {}
+    assert manifest_env_kwargs(None, path) == {}
+    with pytest.raises(DemoError, match="env_kwargs must be a mapping"):
+        manifest_env_kwargs({"env_kwargs": ["standard"]}, path)
+
+
+# ---------------------------------------------------------------------------- verify and repair
+def test_the_first_violated_property_is_repaired_and_verified_again(run: DemoRun) -> None:
+    from msviper_gym.experiments.demo import first_violated, spec_path
+    from msviper_gym.verify import VIOLATED, load_spec, verify
+
+    v = run.verification
+    tree = run.policies["msviper"].tree
+    spec = load_spec(spec_path(run.config.spec))
+    fresh = verify(tree, spec, actions=run.actions)
+    statuses = [r.status for r in fresh]
+    assert VIOLATED in statuses  # the quick tree drives forward near obstacles
+    chosen = first_violated(fresh)
+    assert chosen.name == spec.names[statuses.index(VIOLATED)] == v["property"].name
+    # the witness is a real counterexample: the tree sends it to a leaf whose action breaks it
+    w = v["witness"]
+    assert w.property == chosen.name and int(tree.apply(w.witness[None, :])[0]) == w.leaf
+    assert_png(run.out / "verify" / "witness.png")
+    # repaired through the fix pipeline: a copy, N+ from its edit log, and the property holds
+    rep = v["report"]
+    assert rep.modifier == "verified-repair" and tree.n_plus() == 0
+    assert rep.modification.n_plus > 0
+    again = verify(rep.tree, spec, actions=run.actions)
+    assert again[chosen.name].holds and not fresh[chosen.name].holds
+    # every property that held still holds: the repair spec keeps them
+    for r in fresh:
+        if r.holds:
+            assert again[r.name].holds
+    # "before" is the MSVIPER row of the results table (same seeds, same step cap)
+    main = run.summary("msviper")
+    for key in ("success_rate", "collision_rate", "reward_per_timestep"):
+        assert v["measured"]["before"][key] == pytest.approx(main[key])
+    readme = (run.out / "README.md").read_text()
+    assert f"## Verify and repair: `{run.config.spec}`" in readme
+    assert f"> **{chosen.name}** — " in readme and "![witness](verify/witness.png)" in readme
+    assert f"**N+ = {rep.modification.n_plus}**" in readme
+    assert "3. **Verified again: holds**" in readme and chosen.name in v["repair_spec"]
+    assert set(v["repair_spec"]) == {chosen.name} | {r.name for r in fresh if r.holds}
+    _, rows = next(t for t in tables(readme) if t[0] == ["property", "before", "after"])
+    assert rows[statuses.index(VIOLATED)][1:] == [
+        f"violated ({len(chosen.violating)} leaves)", "holds (0 leaves)"]
+    data = json.loads((run.out / "verify" / "verification.json").read_text())
+    assert data["property"] == chosen.name and data["repair"]["n_plus"] == rep.modification.n_plus
 
 
 # ---------------------------------------------------------------------------- defaults, picture

@@ -640,8 +640,9 @@ def first_violated(result: Any) -> Any:
 def verify_and_repair(run: DemoRun) -> None:
     """Verify :attr:`DemoConfig.spec` on the MSVIPER tree, take the first violated property
     (:func:`first_violated`), draw its first witness, repair it with the ``verified-repair``
-    modifier through :func:`~msviper_gym.fixes.fix_tree` (that property alone; the repair may
-    assign only the env's action ids), verify every property again, and measure both trees on
+    modifier through :func:`~msviper_gym.fixes.fix_tree` (with every property that held, so
+    none of them breaks; the other violated ones are left alone; the repair may assign only the
+    env's action ids), verify every property again, and measure both trees on
     the held-out test episodes of the final stage (the results table's seeds, so "before" is
     the MSVIPER row). A spec that does not fit the tree (another layout) is noted and skipped.
     """
@@ -680,14 +681,19 @@ def verify_and_repair(run: DemoRun) -> None:
     v["witness"] = witness
     (run.out / "verify").mkdir(parents=True, exist_ok=True)
     v["witness_picture"] = draw_witness(witness, compiled, run.out / "verify" / "witness.png")
-    one = compile_for_tree(tree, replace(spec, properties=(prop,)), actions=run.actions)
+    # the repair's spec: the chosen property and every property that held, so that the repair
+    # cannot break one that held (it re-verifies and repairs them too, and proves them all);
+    # the other violated properties are left as they are
+    kept = tuple(p for p in spec.properties if p.name == prop.name or before[p.name].holds)
+    v["repair_spec"] = [p.name for p in kept]
+    one = compile_for_tree(tree, replace(spec, properties=kept), actions=run.actions)
     report = fix_tree(tree, "verified-repair", actions=run.actions,
                       options={"spec": one, "allowed_actions": list(range(run.actions.n))})
     v["report"] = report
     after = verify(report.tree, compiled)
     v["after"] = after
-    if not after[chosen.name].holds:  # the repair proves it; a guard against a silent failure
-        raise DemoError(f"property {chosen.name!r} does not hold after the repair")
+    if not all(after[name].holds for name in v["repair_spec"]):  # the repair proves them
+        raise DemoError(f"properties {v['repair_spec']} do not all hold after the repair")
     runs = {}
     for key, t in (("before", tree), ("after", report.tree)):
         runs[key] = evaluate(t, run.make_env, run.final_stage, c.n_test_episodes, c.test_seed,

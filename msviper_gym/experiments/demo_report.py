@@ -272,6 +272,7 @@ def verification_document(run: DemoRun) -> dict[str, Any]:
             out[f"verification_{key}"] = v[key].to_dict(max_violations=3)
     if v.get("property") is not None:
         out["property"] = v["property"].name
+        out["repair_spec"] = v.get("repair_spec")
         out["witness"] = v["witness"].to_dict(v["before"].compiled.domain)
     rep = v.get("report")
     if rep is not None:
@@ -688,11 +689,15 @@ def _verify_section(run: DemoRun) -> list[str]:
         f"   ![witness]({run.files['verify witness']})",
         "",
         f"2. **Repaired** with the `verified-repair` modifier through the fix pipeline "
-        "(`fix_tree`; this property alone; the repair may assign only the env's "
-        f"{run.actions.n} action ids): each violating leaf is split along the region and "
-        "its part inside gets the allowed action closest to its own. "
+        "(`fix_tree`), for this property together with every property that held before "
+        f"({', '.join(f'`{n}`' for n in v['repair_spec'] if n != prop.name) or 'none'}), so "
+        "the repair cannot break one that held; the other violated properties are left as "
+        f"they are. The repair may assign only the env's {run.actions.n} action ids. Each "
+        "violating leaf is split along the region's faces and its part inside gets the "
+        "allowed action closest to its own, so N+ counts the new split nodes too: "
         f"**N+ = {mod.n_plus}** of N1 = {mod.n1} nodes (N2 = {mod.n2}).",
-        f"3. **Verified again: {v['after'][pr.name].status}** (proved over every leaf).",
+        f"3. **Verified again: {v['after'][pr.name].status}** (proved over every leaf), and "
+        "every property that held still holds.",
         "",
         "Every property before and after the repair:",
         "",

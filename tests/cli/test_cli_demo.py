@@ -210,3 +210,61 @@ def test_table1_from_the_command_line(expert_zip, tmp_path, capsys) -> None:
     assert "## What the numbers show" in readme
     assert (out / "size_vs_samples.png").is_file() and (out / "results.json").is_file()
     assert (out / "capacity_sweep.png").is_file()
+
+
+@pytest.fixture(scope="module")
+def standard_expert_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny PPO on the 6-action env, with a manifest.json beside it naming that action set
+    (as the shipped experts/indoor-standard does)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    import msviper_gym  # noqa: F401  (registers the env)
+
+    env = gym.make("MSViper/Indoor-v0", scenario="empty", action_set="standard")
+    model = PPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [16]})
+    model.learn(128)
+    folder = tmp_path_factory.mktemp("standard")
+    model.save(folder / "expert.zip")
+    env.close()
+    (folder / "manifest.json").write_text(json.dumps({"env_kwargs": {"action_set": "standard"}}))
+    return folder / "expert.zip"
+
+
+def test_a_6_action_expert_runs_in_its_manifest_env(standard_expert_zip, tmp_path, capsys) -> None:
+    out = tmp_path / "report"
+    args = ["demo", "--quick", "--expert", str(standard_expert_zip), "--out", str(out),
+            "--fix-always"]
+    assert main(args) == 0, capsys.readouterr().err
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["env_kwargs"] == {"action_set": "standard"}
+    assert data["expert"]["env_kwargs"] == {"action_set": "standard"}
+    # the paper's default fix rule (the 6-action set has no slow turns), so every action the
+    # fixed and the repaired trees use exists in the env they run in
+    assert data["fix_plan"]["options"] == {} and "paper's default rule" in data["fix_plan"]["why"]
+    from msviper_gym.tree import DecisionTree
+
+    for rel in ("trees/msviper.json", "trees/msviper_fixed.json",
+                "verify/msviper_repaired.json"):
+        if (out / rel).is_file():
+            tree = DecisionTree.load(out / rel)
+            assert int(tree.action[tree.is_leaf].max()) < 6, rel
+    readme = (out / "README.md").read_text()
+    assert "| env kwargs (from the expert's manifest.json) | `{'action_set': 'standard'}` |" \
+        in readme
+    assert "| action set | standard (6 actions) |" in readme
+    assert "the paper's default rule" in readme
+
+
+def test_a_manifest_with_bad_env_kwargs_is_one_line(standard_expert_zip, tmp_path,
+                                                     capsys) -> None:
+    folder = tmp_path / "bad"
+    folder.mkdir()
+    (folder / "expert.zip").write_bytes(standard_expert_zip.read_bytes())
+    (folder / "manifest.json").write_text(json.dumps({"env_kwargs": ["standard"]}))
+    args = ["demo", "--quick", "--expert", str(folder / "expert.zip"), "--out",
+            str(tmp_path / "r")]
+    assert main(args) == 1
+    err = one_line_error(capsys)
+    assert "env_kwargs must be a mapping" in err and "manifest.json" in err
