@@ -501,3 +501,10 @@ def test_the_tree_picture_shows_the_top_levels_with_names_and_thresholds(tmp_pat
     assert_png(plot_tree_top(tree, tmp_path / "top.png", max_depth=3))
     with pytest.raises(ReportError, match="max_depth must be an integer >= 0"):
         tree_top_layout(tree, -1)
+
+
+def test_a_missing_spec_file_is_refused_before_any_work() -> None:
+    with pytest.raises(DemoError, match=r"spec file 'nope\.toml' not found"):
+        DemoConfig(spec="nope.toml").validate()
+    DemoConfig(spec=None).validate()  # no verify-and-repair step
+    DemoConfig().validate()  # the shipped spec (skipped with a note where it is not installed)

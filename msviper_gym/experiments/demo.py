@@ -320,7 +320,9 @@ class DemoConfig(EpisodeCaps):
                 f"{exc} (n_fix_detection_episodes + n_fix_episodes - 1 = "
                 f"{self.n_fix_detection_episodes + self.n_fix_episodes - 1})"
             ) from None
-        if self.spec is not None and spec_path(self.spec) is None:
+        # the default lives in the project folder (not in a wheel): without it the step is
+        # skipped with a note; a spec the user names must exist
+        if self.spec not in (None, DEFAULT_SPEC) and spec_path(self.spec) is None:
             raise DemoError(
                 f"spec file {self.spec!r} not found (expected a TOML property file such as "
                 f"{DEFAULT_SPEC}, or none)"
@@ -658,9 +660,13 @@ def verify_and_repair(run: DemoRun) -> None:
         return
     path = spec_path(c.spec)
     tree = run.policies["msviper"].tree
-    spec = load_spec(path)
     v: dict[str, Any] = {"spec": c.spec}
     run.verification = v
+    if path is None:
+        v["skipped"] = f"{c.spec} is not in this install (it ships with the project folder)"
+        run.log(f"verify: {v['skipped']}")
+        return
+    spec = load_spec(path)
     try:
         compiled = compile_for_tree(tree, spec, actions=run.actions)
     except SpecError as exc:
