@@ -42,7 +42,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from msviper_gym.envs.findfollow.scenarios import RobotConfig, Scenario, ScenarioError
-from msviper_gym.envs.indoor.generator import _add_box, _seg_dist, _segs_close
+from msviper_gym.envs.indoor.generator import add_box, seg_dist, segs_close
 from msviper_gym.envs.indoor.world import WorldLayout, room_segments
 
 __all__ = ["GenerationError", "WarehouseLayout", "reachable_cells", "sample_layout"]
@@ -142,7 +142,7 @@ def _near(x: float, y: float, tol: float, rows: NDArray[np.float64], n: int) -> 
         if (x < min(ax, bx) - tol or x > max(ax, bx) + tol
                 or y < min(ay, by) - tol or y > max(ay, by) + tol):
             continue
-        if _seg_dist(x, y, ax, ay, bx, by) < tol:
+        if seg_dist(x, y, ax, ay, bx, by) < tol:
             return True
     return False
 
@@ -159,7 +159,7 @@ def _leg_clear(ax: float, ay: float, bx: float, by: float, tol: float,
         cx, cy, dx, dy = segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]
         if max(cx, dx) < lo_x or min(cx, dx) > hi_x or max(cy, dy) < lo_y or min(cy, dy) > hi_y:
             continue  # bounding boxes farther apart than tol: neither crossing nor close
-        if _segs_close(ax, ay, bx, by, cx, cy, dx, dy, tol):
+        if segs_close(ax, ay, bx, by, cx, cy, dx, dy, tol):
             return False
     return True
 
@@ -246,7 +246,7 @@ def _place_boxes(u: NDArray[np.float64], counts: NDArray[np.int64], rooms: NDArr
                         break
                 if not ok:
                     continue
-                ns = _add_box(segs, ns, x, y, bw, bh, angle)
+                ns = add_box(segs, ns, x, y, bw, bh, angle)
                 disc[nd, 0] = x
                 disc[nd, 1] = y
                 disc[nd, 2] = ext
@@ -362,7 +362,7 @@ class _Segments:
     def box(self, cx: float, cy: float, w: float, h: float, angle: float = 0.0) -> None:
         """Append the 4 one-sided faces of a box (the indoor generator's kernel)."""
         self.reserve(4)
-        self.n = _add_box(self.rows, self.n, cx, cy, w, h, angle)
+        self.n = add_box(self.rows, self.n, cx, cy, w, h, angle)
 
 
 class _Attempt:

@@ -31,17 +31,16 @@ from msviper_gym.envs.findfollow.sim import (
 )
 from msviper_gym.envs.indoor.lidar import cast_scan
 from msviper_gym.envs.indoor.render import (
-    _BEAM,
-    _FLOOR,
-    _GOAL,
-    _HIT,
-    _OBSTACLE,
-    _ROBOT,
-    _WALKER,
-    _WALL,
+    BEAM,
+    FLOOR,
+    GOAL,
+    HIT,
+    OBSTACLE,
+    WALKER,
+    WALL,
+    Canvas,
     Image,
-    _Canvas,
-    _closed_loops,
+    closed_loops,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -57,18 +56,18 @@ _ROUTE = (230, 150, 150)
 _CONE = (245, 215, 60)
 
 
-def _boxes(canvas: _Canvas, segs: np.ndarray, color: tuple[int, int, int],
+def _boxes(canvas: Canvas, segs: np.ndarray, color: tuple[int, int, int],
            thickness: float = 0.05) -> None:
     """Boxes (closed loops of one-sided faces) filled, other segments as walls ``thickness`` m."""
-    loops, rest = _closed_loops(segs)
+    loops, rest = closed_loops(segs)
     for quad in loops:
         canvas.polygon(quad, color)
     for k in rest:
         ax, ay, bx, by = segs[k, :4]
-        canvas.line(ax, ay, bx, by, _WALL, max(2.0, thickness * canvas.scale))
+        canvas.line(ax, ay, bx, by, WALL, max(2.0, thickness * canvas.scale))
 
 
-def _cone(canvas: _Canvas, sim: FindFollowSimulation, i: int, half: float, reach: float,
+def _cone(canvas: Canvas, sim: FindFollowSimulation, i: int, half: float, reach: float,
           alpha: float) -> None:
     """The detector's view: a fan of rays over its field of view, cut short by walls and
     boxes (the lidar's ray cast), drawn as thin triangles."""
@@ -92,8 +91,8 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
     world = sim.world
     layout = sim.layouts[i]
     width, height = (float(v) for v in world.room[i])
-    canvas = _Canvas(size, width, height)
-    canvas.polygon(np.array([[0, 0], [width, 0], [width, height], [0, height]], float), _FLOOR)
+    canvas = Canvas(size, width, height)
+    canvas.polygon(np.array([[0, 0], [width, 0], [width, height], [0, height]], float), FLOOR)
     segs = world.segments[i, : world.n_segments[i]]
     n_walls = n_shelf_rows = 0
     if layout is not None:
@@ -102,9 +101,9 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
         n_walls = layout.n_walls
         n_shelf_rows = 4 * layout.n_shelves
     thickness = sim.scenarios.get(sim.scenario_names[i]).warehouse.wall_thickness
-    _boxes(canvas, segs[:n_walls], _WALL, thickness)
+    _boxes(canvas, segs[:n_walls], WALL, thickness)
     _boxes(canvas, segs[n_walls : n_walls + n_shelf_rows], _SHELF)
-    _boxes(canvas, segs[n_walls + n_shelf_rows :], _OBSTACLE)
+    _boxes(canvas, segs[n_walls + n_shelf_rows :], OBSTACLE)
 
     n_wp = int(world.ped_n_waypoints[i, 0]) if world.n_peds[i] else 0
     route = world.ped_waypoints[i, 0, :n_wp]
@@ -127,15 +126,15 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
         hx = px + ranges * np.cos(angles)
         hy = py + ranges * np.sin(angles)
         for k in range(0, spec.n_beams, 8):
-            canvas.line(px, py, hx[k], hy[k], _BEAM, 1.0, alpha=0.6)
+            canvas.line(px, py, hx[k], hy[k], BEAM, 1.0, alpha=0.6)
         hit = ranges < spec.max_range
         for x, y in zip(hx[hit], hy[hit], strict=True):
-            canvas.disc(x, y, 0.02, _HIT)
+            canvas.disc(x, y, 0.02, HIT)
 
     if sim.ints[i, I_STAGE] != STAGES.index("follow"):
-        canvas.disc(sim.fs[i, F_EXIT_X], sim.fs[i, F_EXIT_Y], 0.25, _GOAL, ring=2.0)
+        canvas.disc(sim.fs[i, F_EXIT_X], sim.fs[i, F_EXIT_Y], 0.25, GOAL, ring=2.0)
     gx, gy = sim.fs[i, F_GOAL_X], sim.fs[i, F_GOAL_Y]
-    canvas.disc(gx, gy, 0.12, _GOAL)
+    canvas.disc(gx, gy, 0.12, GOAL)
 
     for k in range(world.n_peds[i]):
         x, y = world.ped_pos[i, k]
@@ -145,14 +144,8 @@ def render_frame(sim: FindFollowSimulation, i: int, *, size: int = 480, beams: b
             if visible:
                 canvas.disc(x, y, r + 0.08, _CONE, ring=3.0)
         else:
-            canvas.disc(x, y, r, _WALKER)
-        vx, vy = world.ped_vel[i, k]
-        speed = math.hypot(vx, vy)
-        if speed > 1e-6:
-            canvas.line(x, y, x + 1.6 * r * vx / speed, y + 1.6 * r * vy / speed, _WALL, 2.0)
+            canvas.disc(x, y, r, WALKER)
+        canvas.velocity_arrow(x, y, r, *world.ped_vel[i, k])
 
-    r = sim.robot.radius
-    canvas.disc(px, py, r, _ROBOT)
-    canvas.line(px, py, px + 1.8 * r * math.cos(heading), py + 1.8 * r * math.sin(heading),
-                (255, 255, 255), 2.0)
+    canvas.robot(px, py, heading, sim.robot.radius)
     return canvas.img

@@ -36,6 +36,7 @@ from msviper_gym.envs.indoor.scenarios import RobotConfig, Scenario, ScenarioErr
 from msviper_gym.envs.indoor.world import WorldLayout
 
 __all__ = ["PlacementError", "sample_layout"]
+# add_box, seg_dist and segs_close are also the find-and-follow generator's geometry.
 
 _TRIES = 60           # placement tries per obstacle or pedestrian
 _ROUTE_TRIES = 8      # tries per walker to find a route whose legs miss every obstacle
@@ -139,7 +140,7 @@ def _normal(u: NDArray[np.float64], st: NDArray[np.int64], std: float) -> float:
 
 
 @njit(cache=True)
-def _seg_dist(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+def seg_dist(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
     sx = bx - ax
     sy = by - ay
     len2 = sx * sx + sy * sy
@@ -150,16 +151,16 @@ def _seg_dist(px: float, py: float, ax: float, ay: float, bx: float, by: float) 
 
 
 @njit(cache=True)
-def _segs_close(ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
-                dx: float, dy: float, tol: float) -> bool:
+def segs_close(ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
+               dx: float, dy: float, tol: float) -> bool:
     o1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
     o2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
     o3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
     o4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
     if o1 * o2 < 0.0 and o3 * o4 < 0.0:
         return True
-    d = min(_seg_dist(ax, ay, cx, cy, dx, dy), _seg_dist(bx, by, cx, cy, dx, dy))
-    d = min(d, min(_seg_dist(cx, cy, ax, ay, bx, by), _seg_dist(dx, dy, ax, ay, bx, by)))
+    d = min(seg_dist(ax, ay, cx, cy, dx, dy), seg_dist(bx, by, cx, cy, dx, dy))
+    d = min(d, min(seg_dist(cx, cy, ax, ay, bx, by), seg_dist(dx, dy, ax, ay, bx, by)))
     return d < tol
 
 
@@ -178,7 +179,7 @@ def _clear(cfg: NDArray[np.float64], x: float, y: float, rad: float, margin: flo
         if math.hypot(x - discs[k, 0], y - discs[k, 1]) < rad + discs[k, 2] + margin:
             return False
     for k in range(nw):
-        if _seg_dist(x, y, walls[k, 0], walls[k, 1], walls[k, 2], walls[k, 3]) < rad + margin:
+        if seg_dist(x, y, walls[k, 0], walls[k, 1], walls[k, 2], walls[k, 3]) < rad + margin:
             return False
     return True
 
@@ -187,10 +188,10 @@ def _clear(cfg: NDArray[np.float64], x: float, y: float, rad: float, margin: flo
 def _leg_clear(ax: float, ay: float, bx: float, by: float, rad: float,
                discs: NDArray[np.float64], nd: int, walls: NDArray[np.float64], nw: int) -> bool:
     for k in range(nd):
-        if _seg_dist(discs[k, 0], discs[k, 1], ax, ay, bx, by) < rad + discs[k, 2]:
+        if seg_dist(discs[k, 0], discs[k, 1], ax, ay, bx, by) < rad + discs[k, 2]:
             return False
     for k in range(nw):
-        if _segs_close(ax, ay, bx, by, walls[k, 0], walls[k, 1], walls[k, 2], walls[k, 3], rad):
+        if segs_close(ax, ay, bx, by, walls[k, 0], walls[k, 1], walls[k, 2], walls[k, 3], rad):
             return False
     return True
 
@@ -211,8 +212,8 @@ def _reach(cfg: NDArray[np.float64], x: float, y: float, ux: float, uy: float,
 
 
 @njit(cache=True)
-def _add_box(segs: NDArray[np.float64], ns: int, cx: float, cy: float, w: float, h: float,
-             angle: float) -> int:
+def add_box(segs: NDArray[np.float64], ns: int, cx: float, cy: float, w: float, h: float,
+            angle: float) -> int:
     """Append the 4 one-sided faces (outward normals) of a box; return the new count."""
     c = math.cos(angle)
     s = math.sin(angle)
@@ -304,8 +305,8 @@ def _generate(
         x1 = x_wall + depth / 2.0
         y_lo = y_door - opening / 2.0
         y_hi = y_door + opening / 2.0
-        ns = _add_box(segs, ns, x_wall, y_lo / 2.0, depth, y_lo, 0.0)
-        ns = _add_box(segs, ns, x_wall, (y_hi + height) / 2.0, depth, height - y_hi, 0.0)
+        ns = add_box(segs, ns, x_wall, y_lo / 2.0, depth, y_lo, 0.0)
+        ns = add_box(segs, ns, x_wall, (y_hi + height) / 2.0, depth, height - y_hi, 0.0)
         for ya, yb in ((0.0, y_lo), (y_hi, height)):
             walls[nw, 0] = x0
             walls[nw, 1] = ya
@@ -396,8 +397,8 @@ def _generate(
     if kind != 0 and row_ok:
         extent = math.hypot(rbx - rax, rby - ray)
         if kind == 3:
-            ns = _add_box(segs, ns, (rax + rbx) / 2.0, (ray + rby) / 2.0, extent, 0.2,
-                          math.atan2(rby - ray, rbx - rax))
+            ns = add_box(segs, ns, (rax + rbx) / 2.0, (ray + rby) / 2.0, extent, 0.2,
+                         math.atan2(rby - ray, rbx - rax))
             walls[nw, 0] = rax
             walls[nw, 1] = ray
             walls[nw, 2] = rbx
@@ -455,7 +456,7 @@ def _generate(
             if math.hypot(x - sx, y - sy) < extent + keep or math.hypot(x - gx, y - gy) < extent + keep:
                 continue
             if is_box:
-                ns = _add_box(segs, ns, x, y, w, h, angle)
+                ns = add_box(segs, ns, x, y, w, h, angle)
             else:
                 circles[nc, 0] = x
                 circles[nc, 1] = y

@@ -19,28 +19,29 @@ if TYPE_CHECKING:  # pragma: no cover
     from msviper_gym.envs.indoor.sim import IndoorSimulation
 
 __all__ = ["close_viewer", "render_frame", "show_frame"]
+# The colours, Canvas and closed_loops are also the find-and-follow renderer's.
 
-_BACKGROUND = (255, 255, 255)
-_FLOOR = (238, 238, 232)
-_WALL = (60, 60, 60)
-_OBSTACLE = (120, 120, 120)
-_WALKER = (235, 140, 40)
-_STANDING = (150, 90, 190)
-_ROBOT = (40, 90, 220)
-_GOAL = (40, 170, 70)
-_BEAM = (240, 120, 120)
-_HIT = (210, 30, 30)
-_GRID = (90, 150, 230)
+BACKGROUND = (255, 255, 255)
+FLOOR = (238, 238, 232)
+WALL = (60, 60, 60)
+OBSTACLE = (120, 120, 120)
+WALKER = (235, 140, 40)
+STANDING = (150, 90, 190)
+ROBOT = (40, 90, 220)
+GOAL = (40, 170, 70)
+BEAM = (240, 120, 120)
+HIT = (210, 30, 30)
+GRID = (90, 150, 230)
 
 Image = NDArray[np.uint8]
 
 
-class _Canvas:
+class Canvas:
     """An RGB image with a world-to-pixel transform (uniform scale, y up)."""
 
     def __init__(self, size: int, width: float, height: float) -> None:
         self.img = np.empty((size, size, 3), dtype=np.uint8)
-        self.img[:] = _BACKGROUND
+        self.img[:] = BACKGROUND
         pad = 0.04 * size
         self.scale = (size - 2 * pad) / max(width, height)
         self.ox = (size - self.scale * width) / 2.0
@@ -49,6 +50,18 @@ class _Canvas:
 
     def px(self, x: float, y: float) -> tuple[float, float]:
         return self.ox + self.scale * x, self.oy - self.scale * y
+
+    def robot(self, x: float, y: float, heading: float, r: float) -> None:
+        """The robot: a disc of radius ``r`` with a white heading line."""
+        self.disc(x, y, r, ROBOT)
+        self.line(x, y, x + 1.8 * r * math.cos(heading), y + 1.8 * r * math.sin(heading),
+                  (255, 255, 255), 2.0)
+
+    def velocity_arrow(self, x: float, y: float, r: float, vx: float, vy: float) -> None:
+        """A person's walking direction: a line of 1.6 ``r`` from their centre (none at rest)."""
+        speed = math.hypot(vx, vy)
+        if speed > 1e-6:
+            self.line(x, y, x + 1.6 * r * vx / speed, y + 1.6 * r * vy / speed, WALL, 2.0)
 
     def _box(self, x0: float, y0: float, x1: float, y1: float) -> tuple[slice, slice, NDArray, NDArray] | None:
         c0, c1 = max(0, math.floor(min(x0, x1))), min(self.size, math.ceil(max(x0, x1)) + 1)
@@ -119,7 +132,7 @@ class _Canvas:
         self._paint(rs, cs, inside, color, alpha)
 
 
-def _closed_loops(segs: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], list[int]]:
+def closed_loops(segs: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], list[int]]:
     """Split one-sided segments into closed convex loops (boxes) and the rest (indices)."""
     loops: list[NDArray[np.float64]] = []
     rest: list[int] = []
@@ -149,23 +162,23 @@ def render_frame(sim: IndoorSimulation, i: int, *, size: int = 480, beams: bool 
     """Draw world ``i`` of ``sim`` into a ``(size, size, 3)`` uint8 image."""
     world = sim.world
     width, height = (float(v) for v in world.room[i])
-    canvas = _Canvas(size, width, height)
-    canvas.polygon(np.array([[0, 0], [width, 0], [width, height], [0, height]], float), _FLOOR)
+    canvas = Canvas(size, width, height)
+    canvas.polygon(np.array([[0, 0], [width, 0], [width, height], [0, height]], float), FLOOR)
     segs = world.segments[i, : world.n_segments[i]]
-    loops, rest = _closed_loops(segs)
+    loops, rest = closed_loops(segs)
     for quad in loops:
-        canvas.polygon(quad, _OBSTACLE)
+        canvas.polygon(quad, OBSTACLE)
     wall_px = max(2.0, 0.05 * canvas.scale)
     for k in rest:
         ax, ay, bx, by = segs[k, :4]
-        canvas.line(ax, ay, bx, by, _WALL, wall_px)
+        canvas.line(ax, ay, bx, by, WALL, wall_px)
     for x, y, r in world.circles[i, : world.n_circles[i]]:
-        canvas.disc(x, y, r, _OBSTACLE)
+        canvas.disc(x, y, r, OBSTACLE)
 
     gx, gy = world.goal[i]
     goal_r = float(sim.goal_radius[i]) or 0.3
-    canvas.disc(gx, gy, goal_r, _GOAL, alpha=0.35)
-    canvas.disc(gx, gy, goal_r, _GOAL, ring=2.0)
+    canvas.disc(gx, gy, goal_r, GOAL, alpha=0.35)
+    canvas.disc(gx, gy, goal_r, GOAL, ring=2.0)
 
     px, py, heading = world.pose[i]
     spec = sim.lidar_spec
@@ -177,29 +190,23 @@ def render_frame(sim: IndoorSimulation, i: int, *, size: int = 480, beams: bool 
         hx = px + ranges * np.cos(angles)
         hy = py + ranges * np.sin(angles)
         for k in range(0, spec.n_beams, 8):
-            canvas.line(px, py, hx[k], hy[k], _BEAM, 1.0, alpha=0.6)
+            canvas.line(px, py, hx[k], hy[k], BEAM, 1.0, alpha=0.6)
         hit = ranges < spec.max_range
         for x, y in zip(hx[hit], hy[hit], strict=True):
-            canvas.disc(x, y, 0.02, _HIT)
+            canvas.disc(x, y, 0.02, HIT)
 
     for k in range(world.n_peds[i]):
         x, y = world.ped_pos[i, k]
         r = world.ped_radius[i, k]
         standing = world.ped_speed[i, k] <= 0.0
-        canvas.disc(x, y, r, _STANDING if standing else _WALKER)
-        vx, vy = world.ped_vel[i, k]
-        speed = math.hypot(vx, vy)
-        if speed > 1e-6:
-            canvas.line(x, y, x + 1.6 * r * vx / speed, y + 1.6 * r * vy / speed, _WALL, 2.0)
+        canvas.disc(x, y, r, STANDING if standing else WALKER)
+        canvas.velocity_arrow(x, y, r, *world.ped_vel[i, k])
 
-    r = sim.robot.radius
-    canvas.disc(px, py, r, _ROBOT)
-    canvas.line(px, py, px + 1.8 * r * math.cos(heading), py + 1.8 * r * math.sin(heading),
-                (255, 255, 255), 2.0)
+    canvas.robot(px, py, heading, sim.robot.radius)
     return canvas.img
 
 
-def _grid_overlay(canvas: _Canvas, sim: IndoorSimulation, i: int) -> None:
+def _grid_overlay(canvas: Canvas, sim: IndoorSimulation, i: int) -> None:
     """Tint the occupied cells of the paper's radial grid and draw its ring and sector lines."""
     from msviper_gym.wrappers import GridSpec, scan_to_grid
 
@@ -225,17 +232,17 @@ def _grid_overlay(canvas: _Canvas, sim: IndoorSimulation, i: int) -> None:
         valid = (ring >= 0) & (ring < grid_spec.n_rings) & (sector >= 0) & (sector < grid_spec.n_sectors)
         occupied = np.zeros(valid.shape, dtype=bool)
         occupied[valid] = cells[ring[valid], sector[valid]] > 0
-        canvas._paint(rs, cs, occupied, _GRID, 0.3)
+        canvas._paint(rs, cs, occupied, GRID, 0.3)
     for e in edges:
         arc = np.linspace(sector_edges[0], sector_edges[-1], 48) + heading
         xs_ = px + e * np.cos(arc)
         ys_ = py + e * np.sin(arc)
         for k in range(len(arc) - 1):
-            canvas.line(xs_[k], ys_[k], xs_[k + 1], ys_[k + 1], _GRID, 1.0, alpha=0.7)
+            canvas.line(xs_[k], ys_[k], xs_[k + 1], ys_[k + 1], GRID, 1.0, alpha=0.7)
     for a in sector_edges:
         ca, sa = math.cos(a + heading), math.sin(a + heading)
         canvas.line(px + edges[0] * ca, py + edges[0] * sa, px + edges[-1] * ca,
-                    py + edges[-1] * sa, _GRID, 1.0, alpha=0.7)
+                    py + edges[-1] * sa, GRID, 1.0, alpha=0.7)
 
 
 def show_frame(viewer: Any, frame: Image, fps: int) -> Any:
