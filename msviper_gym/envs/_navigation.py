@@ -14,14 +14,16 @@ paper's 213-feature observation through the same factories:
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, SupportsFloat
+from typing import TYPE_CHECKING, Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
-from msviper_gym.envs.indoor.sim import check_action
-from msviper_gym.envs.indoor.world import WorldLayout
+from msviper_gym.envs._actions import check_action
 from msviper_gym.errors import MsviperError, unknown_name_message
+
+if TYPE_CHECKING:  # pragma: no cover
+    from msviper_gym.envs.indoor.world import WorldLayout
 
 __all__ = [
     "OBSERVATION_MODES",

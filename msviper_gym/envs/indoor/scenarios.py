@@ -60,6 +60,7 @@ SCHEMA_VERSION = 1
 #: reads; ``gym.make`` passes the ``scenario_file`` that ``registry.toml`` names.
 DEFAULT_SCENARIO_FILE = "indoor.toml"
 
+
 class ScenarioError(MsviperError, ValueError):
     """A scenario file (or a scenario table given in code) is malformed."""
 

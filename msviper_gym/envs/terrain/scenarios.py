@@ -62,6 +62,7 @@ SCHEMA_VERSION = 1
 #: passes the ``scenario_file`` that ``registry.toml`` names.
 DEFAULT_SCENARIO_FILE = "terrain.toml"
 
+
 class TerrainScenarioError(MsviperError, ValueError):
     """A terrain scenario file (or a scenario given in code) is malformed or infeasible."""
 
