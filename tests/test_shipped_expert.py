@@ -1,7 +1,8 @@
-"""The Indoor experts shipped in experts/: loadable, documented, and as good as their manifests say.
+"""The experts shipped in experts/: loadable, documented, and as good as their manifests say.
 
 ``indoor`` acts on the 15-action expanded set; ``indoor-standard`` on the 6 standard actions
-(ids 0-5, valid ids of the 15-action table too), trained with entropy coefficient 0.
+(ids 0-5, valid ids of the 15-action table too), trained with entropy coefficient 0;
+``terrain`` drives MSViper/Terrain-v0 with the 15 expanded actions.
 """
 
 from __future__ import annotations
@@ -17,7 +18,12 @@ from msviper_gym.resources import expert_path, shipped_experts
 
 ENV_ID = "MSViper/Indoor-v0"
 #: Shipped expert -> the env keyword arguments it was trained (and must be run) with.
-EXPERTS = {"indoor": {}, "indoor-standard": {"action_set": "standard"}}
+EXPERTS = {"indoor": {}, "indoor-standard": {"action_set": "standard"}, "terrain": {}}
+#: Shipped expert -> its env, where it is not ENV_ID.
+ENVS = {"terrain": "MSViper/Terrain-v0"}
+#: Env -> its curriculum stages (the last: the final stage of the 80% bar).
+STAGES = {"MSViper/Indoor-v0": ["empty", "static", "pedestrians", "crowd"],
+          "MSViper/Terrain-v0": ["flat", "slopes", "bumps", "rough"]}
 
 
 @pytest.mark.parametrize("name", sorted(EXPERTS))
@@ -26,9 +32,10 @@ def test_shipped_expert_is_listed_small_and_has_a_manifest(name: str) -> None:
     path = expert_path(name)
     assert path.stat().st_size <= 1_000_000
     manifest = json.loads((path.parent / "manifest.json").read_text())
-    assert manifest["env_id"] == ENV_ID
+    env_id = ENVS.get(name, ENV_ID)
+    assert manifest["env_id"] == env_id
     assert manifest["env_kwargs"] == EXPERTS[name]
-    assert [s["scenario"] for s in manifest["stages"]] == ["empty", "static", "pedestrians", "crowd"]
+    assert [s["scenario"] for s in manifest["stages"]] == STAGES[env_id]
     assert {"command", "seed", "commit", "wall_seconds"} <= set(manifest)
 
 
@@ -40,7 +47,7 @@ def test_unknown_expert_name_suggests_the_known_one() -> None:
 @pytest.mark.parametrize("name", sorted(EXPERTS))
 def test_shipped_expert_matches_the_env_spaces(name: str) -> None:
     expert = load_expert(expert_path(name))
-    env = gym.make(ENV_ID, **EXPERTS[name])
+    env = gym.make(ENVS.get(name, ENV_ID), **EXPERTS[name])
     expert.check_spaces(env.observation_space, env.action_space)
 
 
@@ -56,6 +63,7 @@ def test_standard_expert_acts_only_with_the_six_standard_actions() -> None:
 def test_shipped_expert_reaches_80_percent_on_the_final_stage(name: str) -> None:
     """The bar: >= 80% success over 100 seeded episodes of the final curriculum stage."""
     expert = load_expert(expert_path(name))
-    make = lambda scenario, seed: gym.make(ENV_ID, scenario=scenario, **EXPERTS[name])  # noqa: E731
-    result = evaluate(expert, make, "crowd", n_episodes=100, seed=123_000)
+    env_id = ENVS.get(name, ENV_ID)
+    make = lambda scenario, seed: gym.make(env_id, scenario=scenario, **EXPERTS[name])  # noqa: E731
+    result = evaluate(expert, make, STAGES[env_id][-1], n_episodes=100, seed=123_000)
     assert result.summary["success_rate"] >= 0.80, result.summary
