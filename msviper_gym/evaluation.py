@@ -248,18 +248,10 @@ def declared_episode_info(
     make_env: Any, scenario: str | None = None, seed: int = 0
 ) -> tuple[str, ...]:
     """The per-episode ``info`` keys an env declares in ``metadata["episode_info_keys"]``
-    (an entry that measures the whole episode so far, e.g. a share of its steps), read from
-    one env ``make_env`` builds (and closes); ``()`` when it declares none."""
-    env = as_env_factory(make_env)(scenario, int(seed))
-    try:
-        keys = (getattr(env, "metadata", None) or {}).get("episode_info_keys", ())
-    finally:
-        env.close()
-    if isinstance(keys, str) or not all(isinstance(k, str) for k in keys):
-        raise EvaluationError(
-            f"metadata['episode_info_keys'] must be a sequence of info key names, got {keys!r}"
-        )
-    return tuple(keys)
+    (entries that measure the whole episode so far, e.g. a share of its steps); ``()`` when it
+    declares none. A shortcut for ``probe_env(make_env, scenario).episode_info_keys``: callers
+    that already hold an :class:`EnvInfo` read it there instead of building another env."""
+    return probe_env(make_env, scenario, seed=int(seed)).episode_info_keys
 
 
 def evaluate_trials(
@@ -312,7 +304,7 @@ def evaluate_trials(
         Per-episode ``info`` entries to put in every row (their value at the episode's last
         step; ``None`` where the env did not report it) and in the summary as
         ``mean_<key>``; default: the keys the env declares
-        (:func:`declared_episode_info`). They are also kept per step like ``info_keys``.
+        (``env_info.episode_info_keys``). They are also kept per step like ``info_keys``.
     snapshot:
         A picklable ``snapshot(env)`` called after reset and every step
         (``extra["snapshots"]``; episodes then run one env at a time).
@@ -341,7 +333,7 @@ def evaluate_trials(
     angular = angular_fractions(env_info.action_table)
     linear = linear_fractions(env_info.action_table)
     if episode_info is None:
-        episode_info = declared_episode_info(factory, scenarios[0], first_seed)
+        episode_info = env_info.episode_info_keys
     episode_info = tuple(episode_info)
     extra = StepRecording(
         velocity="velocity" in asked,

@@ -521,6 +521,7 @@ def test_declared_episode_info_is_kept_per_episode_and_averaged() -> None:
 
     assert declared_episode_info(make_turning) == ("turn_share",)
     assert declared_episode_info(make_corridor) == ()
+    assert probe_env(make_turning).episode_info_keys == ("turn_share",)
     # zigzag turns every step (share 1), a right turn then forward ... (policy by time)
     res = evaluate(zigzag, make_turning, None, 3, seed=0)
     assert [row["turn_share"] for row in res.episodes] == [1.0, 1.0, 1.0]

@@ -57,6 +57,10 @@ class EnvInfo:
         ``(observation_space, action_space)`` per probed scenario.
     scenario_names:
         The scenarios the factory declares, in curriculum order (``None`` when it declares none).
+    episode_info_keys:
+        The ``info`` entries the env declares in ``metadata["episode_info_keys"]``: values that
+        measure the whole episode so far (e.g. a share of its steps), kept per episode by the
+        evaluation runner; ``()`` when it declares none.
     """
 
     observation_space: Any
@@ -67,6 +71,7 @@ class EnvInfo:
     horizons: Mapping[str | None, int | None]
     spaces: Mapping[str | None, tuple[Any, Any]]
     scenario_names: tuple[str, ...] | None = None
+    episode_info_keys: tuple[str, ...] = ()
 
     @property
     def scenarios(self) -> tuple[str | None, ...]:
@@ -189,6 +194,7 @@ def probe_env(
                     action_table=env_attr(env, "action_table"),
                     layout=get_feature_layout(env),
                     dt=dt,
+                    episode_info_keys=_episode_info_keys(env),
                 )
         finally:
             env.close()
@@ -205,4 +211,15 @@ def probe_env(
         horizons=MappingProxyType(horizons),
         spaces=MappingProxyType(spaces),
         scenario_names=tuple(names) if names else None,
+        episode_info_keys=first["episode_info_keys"],
     )
+
+
+def _episode_info_keys(env: Any) -> tuple[str, ...]:
+    """``metadata["episode_info_keys"]`` of ``env``, checked to be a sequence of key names."""
+    keys = (getattr(env, "metadata", None) or {}).get("episode_info_keys", ())
+    if isinstance(keys, str) or not all(isinstance(k, str) for k in keys):
+        raise EnvInfoError(
+            f"metadata['episode_info_keys'] must be a sequence of info key names, got {keys!r}"
+        )
+    return tuple(keys)

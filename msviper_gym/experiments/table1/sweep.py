@@ -21,12 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from msviper_gym.errors import MsviperError
 from msviper_gym.experiments.table1.data import load_dataset, stage_of_rows
 
 __all__ = ["RefitMismatchError", "refit_trees"]
 
 
-class RefitMismatchError(RuntimeError):
+class RefitMismatchError(MsviperError, RuntimeError):
     """The refit at the default capacity is not the selected tree (the protocol is broken)."""
 
 
