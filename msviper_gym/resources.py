@@ -58,6 +58,18 @@ def scenario_path(name: str) -> Path:
     return path
 
 
+def spec_path(name: str) -> Path:
+    """Return the path of the shipped property file ``specs/<name>`` (``.toml`` added when
+    missing), e.g. ``spec_path("indoor-safety")``."""
+    if not name.endswith(".toml"):
+        name = f"{name}.toml"
+    path = data_dir() / "specs" / name
+    if not path.is_file():
+        known = sorted(p.name for p in (data_dir() / "specs").glob("*.toml"))
+        raise FileNotFoundError(f"no shipped spec {name!r} in {path.parent}; known: {known}")
+    return path
+
+
 def shipped_experts() -> list[str]:
     """Names of the experts that ship with the package (folders of ``experts/``)."""
     root = data_dir() / "experts"

@@ -508,3 +508,13 @@ def test_a_missing_spec_file_is_refused_before_any_work() -> None:
         DemoConfig(spec="nope.toml").validate()
     DemoConfig(spec=None).validate()  # no verify-and-repair step
     DemoConfig().validate()  # the shipped spec (skipped with a note where it is not installed)
+
+
+def test_the_default_spec_is_found_by_name_as_an_installed_wheel_finds_it() -> None:
+    from msviper_gym import resources
+    from msviper_gym.experiments.demo import DEFAULT_SPEC, spec_path
+
+    assert spec_path(DEFAULT_SPEC) is not None
+    assert spec_path("indoor-safety.toml") == resources.spec_path("indoor-safety")
+    assert spec_path("specs/no-such-spec.toml") is None
+    assert spec_path("/no/such/spec.toml") is None

@@ -31,6 +31,8 @@ def test_wheel_contains_data_files(wheel: Path) -> None:
     assert "msviper_gym/_data/registry.toml" in names
     for scenario_file in (ROOT / "envs").glob("*.toml"):
         assert f"msviper_gym/_data/envs/{scenario_file.name}" in names
+    for spec_file in (ROOT / "specs").glob("*.toml"):
+        assert f"msviper_gym/_data/specs/{spec_file.name}" in names
     assert not any(name.startswith("tests/") for name in names)
 
 

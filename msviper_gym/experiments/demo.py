@@ -74,6 +74,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
+from msviper_gym import resources
 from msviper_gym import seeds as seed_ranges
 
 # the report step (README.md, metrics.json ...) and the policies' display names live there
@@ -330,13 +331,18 @@ class DemoConfig(EpisodeCaps):
 
 
 def spec_path(spec: str) -> Path | None:
-    """The property file ``spec``: as given, else relative to the project folder (where the
-    shipped ``specs/`` live); ``None`` when neither exists."""
+    """The property file ``spec``: as given, else the shipped ``specs/`` file of that name
+    (``specs/indoor-safety.toml`` is found from a source checkout and from an installed wheel);
+    ``None`` when neither exists."""
     path = Path(spec)
     if path.is_file():
         return path
-    root = Path(__file__).resolve().parents[2] / spec
-    return root if not path.is_absolute() and root.is_file() else None
+    if path.is_absolute() or (path.parent.name not in ("", "specs")):
+        return None
+    try:
+        return resources.spec_path(path.name)
+    except FileNotFoundError:
+        return None
 
 
 # ---------------------------------------------------------------------------- run state
