@@ -114,4 +114,4 @@ def resolve_expert_path(
     try:
         return expert_path(default)
     except FileNotFoundError as exc:
-        raise error(f"{exc}; pass --expert ZIP to use another expert") from None
+        raise error(f"{str(exc).rstrip('.')}; pass --expert ZIP to use another expert") from None
