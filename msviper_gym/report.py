@@ -47,6 +47,7 @@ __all__ = [
     "POLICY_COLORS",
     "ReportError",
     "Trajectory",
+    "display_path",
     "fmt",
     "fmt_interval",
     "fmt_mean_std",
@@ -235,9 +236,19 @@ def prepare_output_dir(
     return path
 
 
-def write_json(path: str | os.PathLike[str], data: Any, *, indent: int = 2) -> Path:
-    """Write ``data`` (through :func:`to_jsonable`) as indented strict JSON, atomically; return
-    the path (:func:`msviper_gym._jsonio.write_json`)."""
+def display_path(path: str | os.PathLike[str]) -> str:
+    """``path`` as a report shows it: relative to the working directory when it lies inside
+    it (so a committed report names ``experts/indoor/expert.zip``, not this machine's folders),
+    else as given."""
+    try:
+        return Path(path).resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except (OSError, ValueError):
+        return os.fspath(path)
+
+
+def write_json(path: str | os.PathLike[str], data: Any, *, indent: int | None = 2) -> Path:
+    """Write ``data`` (through :func:`to_jsonable`) as strict JSON (indented, or compact with
+    ``indent=None``), atomically; return the path (:func:`msviper_gym._jsonio.write_json`)."""
     return _jsonio.write_json(path, data, indent=indent)
 
 

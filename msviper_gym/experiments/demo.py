@@ -447,14 +447,13 @@ def load_expert(run: DemoRun) -> None:
 
 
 def manifest_env_kwargs(manifest: Any, path: Path) -> dict[str, Any]:
-    """The ``env_kwargs`` of an expert's manifest (``{}`` without a manifest or the key): the
-    env the expert was trained in, e.g. ``{"action_set": "standard"}``."""
-    if not isinstance(manifest, dict) or ("error" in manifest and len(manifest) == 1):
+    """The ``env_kwargs`` of an expert's manifest (``{}`` without a manifest, the key, or a
+    readable file): the env the expert was trained in, e.g. ``{"action_set": "standard"}``."""
+    from msviper_gym.experiments.expert import manifest_env_kwargs as read
+
+    if isinstance(manifest, dict) and "error" in manifest and len(manifest) == 1:
         return {}
-    kwargs = manifest.get("env_kwargs") or {}
-    if not isinstance(kwargs, dict):
-        raise DemoError(f"{path}: env_kwargs must be a mapping (a JSON object), got {kwargs!r}")
-    return dict(kwargs)
+    return read(manifest, path, error=DemoError)
 
 
 def _env_factory(env_id: str, env_kwargs: dict[str, Any]) -> Any:

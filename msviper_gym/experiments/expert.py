@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 from msviper_gym import resources
 from msviper_gym.experiments.spec import RunSpecError
 
-__all__ = ["load_run_expert", "resolve_expert_path"]
+__all__ = ["expert_env_kwargs", "load_run_expert", "manifest_env_kwargs", "resolve_expert_path"]
 
 
 def resolve_expert_path(
@@ -27,3 +28,33 @@ def load_run_expert(path: Path, expert: Any = None) -> Any:
     from msviper_gym.experts import as_expert, load_expert
 
     return as_expert(expert) if expert is not None else load_expert(path)
+
+
+def manifest_env_kwargs(
+    manifest: Any, path: Path, *, error: type[Exception] = RunSpecError
+) -> dict[str, Any]:
+    """The ``env_kwargs`` of an expert's parsed ``manifest.json`` (``{}`` without a manifest or
+    the key): the env the expert was trained in, e.g. ``{"action_set": "standard"}``. Raises
+    ``error`` naming ``path`` when the entry is not a mapping."""
+    if not isinstance(manifest, dict):
+        return {}
+    kwargs = manifest.get("env_kwargs") or {}
+    if not isinstance(kwargs, dict):
+        raise error(f"{path}: env_kwargs must be a mapping (a JSON object), got {kwargs!r}")
+    return dict(kwargs)
+
+
+def expert_env_kwargs(
+    expert_path: Path, *, error: type[Exception] = RunSpecError
+) -> dict[str, Any]:
+    """The ``env_kwargs`` the expert was trained with, read from the ``manifest.json`` beside
+    its ``.zip``, so a tree is distilled and tested in the expert's action set; ``{}`` without a
+    manifest. Raises ``error`` for a manifest that is not valid JSON."""
+    manifest = Path(expert_path).with_name("manifest.json")
+    if not manifest.is_file():
+        return {}
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise error(f"{manifest}: not valid JSON ({exc})") from None
+    return manifest_env_kwargs(data, manifest, error=error)

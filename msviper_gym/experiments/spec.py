@@ -39,6 +39,7 @@ __all__ = [
     "RunSpec",
     "RunSpecError",
     "add_arguments",
+    "check_value",
     "command_line",
     "from_arguments",
     "int_list",
@@ -96,7 +97,7 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def _check(name: str, kind: str, value: Any, choices: Sequence[Any]) -> str | None:
+def check_value(name: str, kind: str, value: Any, choices: Sequence[Any]) -> str | None:
     """The one-line complaint about ``value`` of field ``name``, or ``None`` when it passes."""
     if kind == "positive_int":
         if not _is_int(value) or value < 1:
@@ -120,9 +121,9 @@ def _check(name: str, kind: str, value: Any, choices: Sequence[Any]) -> str | No
             return f"{name} must be a non-empty list of names, got {value!r}"
     elif kind == "names_or_none":
         if value is not None:
-            return _check(name, "names", value, choices)
+            return check_value(name, "names", value, choices)
     elif kind == "some_of":
-        bad = _check(name, "names", value, choices)
+        bad = check_value(name, "names", value, choices)
         if bad:
             return bad
         for v in value:
@@ -256,7 +257,7 @@ class RunSpec:
         """Raise :attr:`error` (one line) for the first setting out of range: every field's
         declared check, then the experiment's own (:meth:`check`)."""
         for f in spec_fields(self):
-            problem = _check(f.name, f.metadata["check"], getattr(self, f.name),
+            problem = check_value(f.name, f.metadata["check"], getattr(self, f.name),
                              f.metadata["choices"])
             if problem:
                 raise self.error(problem)

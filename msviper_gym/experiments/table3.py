@@ -55,6 +55,7 @@ from msviper_gym.experiments.spec import (
     positive_int,
     setting,
 )
+from msviper_gym.report import display_path
 
 __all__ = [
     "MEASURES",
@@ -195,7 +196,7 @@ class Table3Config(RunSpec):
     def validate(self) -> None:
         """Raise :class:`Table3Error` (one line) for the first setting out of range: every
         field's declared check (the two grids': numbers, V positive), then :meth:`check`."""
-        from msviper_gym.experiments.spec import _check, spec_fields
+        from msviper_gym.experiments.spec import check_value, spec_fields
 
         for f in spec_fields(self):
             value = getattr(self, f.name)
@@ -210,7 +211,7 @@ class Table3Config(RunSpec):
                     f"{'positive' if kind == 'positive_numbers' else 'finite'} numbers, "
                     f"got {value!r}")
             else:
-                problem = _check(f.name, kind, value, f.metadata["choices"])
+                problem = check_value(f.name, kind, value, f.metadata["choices"])
             if problem:
                 raise self.error(problem)
         self.check()
@@ -480,7 +481,7 @@ def readme_text(result: Table3Result, expert_path: Path) -> str:
     lines = [
         "# Table III: vibration and oscillation fixed in a distilled Terrain tree",
         "",
-        f"Env `{c.env_id}`, expert `{expert_path}`, curriculum E = {', '.join(result.curriculum)};"
+        f"Env `{c.env_id}`, expert `{display_path(expert_path)}`, curriculum E = {', '.join(result.curriculum)};"
         f" fixes chosen on {c.n_detection_episodes} detection episodes and judged on "
         f"{c.n_test_episodes} held-out episodes of `{result.scenario}` per seed; seeds "
         f"{', '.join(map(str, c.seeds))}; n_s = {c.sample_size}; "
@@ -571,7 +572,7 @@ def write_report(result: Table3Result, expert_path: Path, trees: Mapping[str, An
         save_tree(tree, out / "trees" / f"{name}.json")
     config = {f.name: getattr(result.config, f.name) for f in dataclasses.fields(result.config)}
     write_json(out / "results.json", {
-        "command": result.command, "config": config, "expert_path": str(expert_path),
+        "command": result.command, "config": config, "expert_path": display_path(expert_path),
         "curriculum": result.curriculum, "scenario": result.scenario,
         "paper": PAPER_TABLE3, "expert": result.expert, "aggregate": result.aggregate,
         "per_seed": {r: {str(s): e for s, e in per.items()}

@@ -54,18 +54,10 @@ class Table1Result:
 def expert_env_kwargs(expert_path: Path) -> dict[str, Any]:
     """The ``env_kwargs`` the expert was trained with (its ``manifest.json`` beside the
     ``.zip``), so the tree is distilled and tested in the expert's action set; ``{}`` without
-    a manifest."""
-    manifest = Path(expert_path).with_name("manifest.json")
-    if not manifest.is_file():
-        return {}
-    try:
-        data = json.loads(manifest.read_text())
-    except ValueError as exc:
-        raise Table1Error(f"{manifest}: not valid JSON ({exc})") from None
-    kwargs = data.get("env_kwargs") or {}
-    if not isinstance(kwargs, dict):
-        raise Table1Error(f"{manifest}: env_kwargs must be a mapping, got {kwargs!r}")
-    return dict(kwargs)
+    a manifest (:func:`msviper_gym.experiments.expert.expert_env_kwargs`)."""
+    from msviper_gym.experiments.expert import expert_env_kwargs as read
+
+    return read(expert_path, error=Table1Error)
 
 
 #: BC spends its budget in one iteration of every trajectory: N and M do not apply to it.
@@ -259,7 +251,9 @@ def run_table1(
     }
     from msviper_gym import report
 
-    report.write_json(out / "results.json", data)
+    # Compact: the per-episode rows of every seed and method make an indented file twice as
+    # large (2.4 MB for the committed 3-seed table), and the README is the readable view.
+    report.write_json(out / "results.json", data, indent=None)
     (out / "trees").mkdir(parents=True, exist_ok=True)
     for name, tree in trees.items():
         tree.save(out / "trees" / f"{name}.json")

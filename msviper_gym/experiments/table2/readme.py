@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import platform
@@ -18,7 +17,14 @@ import numpy as np
 from msviper_gym.experiments.table2.findings import analysis, row_values
 from msviper_gym.experiments.table2.rows import PAPER_TABLE2, ROWS, TAIL_STEPS
 from msviper_gym.experiments.table2.text import options_text, pct
-from msviper_gym.report import fmt, fmt_summary, markdown_table, write_gzip_text, write_json
+from msviper_gym.report import (
+    display_path,
+    fmt,
+    fmt_summary,
+    markdown_table,
+    write_gzip_text,
+    write_json,
+)
 from msviper_gym.seeds import (
     TABLE2_DETECTION,
     TABLE2_HELDOUT,
@@ -180,8 +186,7 @@ def write_report(result: Table2Result, expert_path: Path, expert: Any,
                   export_graphviz(tree, highlight=highlight, node_ids=True,
                                   graph_name=stem.replace("-", "_").replace("+", "_")))
     fingerprint = expert.fingerprint() if hasattr(expert, "fingerprint") else None
-    with contextlib.suppress(OSError, ValueError):  # shown relative to the working directory
-        expert_path = expert_path.resolve().relative_to(Path.cwd().resolve())
+    expert_path = display_path(expert_path)
     payload = {
         "command": result.command,
         "config": asdict(c),
