@@ -53,6 +53,19 @@ def test_packaged_file_defines_the_curriculum_and_stress_scenario() -> None:
     assert load_scenarios() is load_scenarios("terrain") is load_scenarios(s)
 
 
+
+def test_curriculum_budgets_are_the_shipped_experts() -> None:
+    """`msviper train --env MSViper/Terrain-v0` with the file's budgets repeats the shipped
+    expert's training: its manifest records the same stages with the same timesteps."""
+    import json
+
+    from msviper_gym.resources import expert_path
+
+    manifest = json.loads((expert_path("terrain").parent / "manifest.json").read_text())
+    s = load_scenarios()
+    trained = [(stage["scenario"], stage["timesteps"]) for stage in manifest["stages"]]
+    assert trained == list(zip(s.curriculum, s.timesteps))
+
 @pytest.mark.parametrize(
     ("mutate", "key", "words"),
     [
