@@ -52,6 +52,10 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _rate(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.0%}"
+
+
 def register(subparsers: Any) -> None:
     """Add ``msviper train``."""
     parser = subparsers.add_parser(
@@ -62,7 +66,10 @@ def register(subparsers: Any) -> None:
             "starting from the previous stage's policy; writes expert.zip and manifest.json."
         ),
     )
-    parser.add_argument("--env", required=True, help="registered env id, e.g. MSViper/Indoor-v0")
+    parser.add_argument(
+        "--env", required=True,
+        help="registered env id, e.g. MSViper/Indoor-v0, or a scenario-set file, e.g. envs/highway.toml",
+    )
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument(
         "--timesteps",
@@ -71,8 +78,24 @@ def register(subparsers: Any) -> None:
         help="per-stage budget: N for all, N1,N2,... in order, or stage=N,... "
         "(default: the scenario file's [curriculum] timesteps)",
     )
-    parser.add_argument("--stages", default=None, help="comma-separated stage order (default: the curriculum)")
+    parser.add_argument(
+        "--stages", default=None,
+        help="comma-separated stage order (default: the curriculum); a+b+c is one stage that "
+        "trains in several scenarios at once, the envs dealt to them in turn",
+    )
     parser.add_argument("--n-envs", type=positive_int, default=8, help="parallel envs (default 8)")
+    parser.add_argument(
+        "--algo", choices=["ppo", "dqn"], default="ppo",
+        help="ppo (default) or dqn (highway-env's documented DQN settings)",
+    )
+    parser.add_argument(
+        "--vec-env", choices=["dummy", "subproc"], default="dummy",
+        help="step the envs in this process (dummy, default) or one worker process each (subproc)",
+    )
+    parser.add_argument(
+        "--eval-freq", type=positive_int, default=50_000,
+        help="env steps between the periodic evaluations (default 50000)",
+    )
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument(
         "--eval-episodes", type=positive_int, default=100, help="end-of-stage evaluation episodes"
@@ -129,15 +152,18 @@ def _run(args: argparse.Namespace) -> int:
         ppo_kwargs={"ent_coef": args.ent_coef} if args.ent_coef is not None else None,
         progress=not args.no_progress,
         torch_threads=args.torch_threads,
+        algo=args.algo,
+        vec_env=args.vec_env,
+        eval_freq=args.eval_freq,
     )
     for stage in result.manifest["stages"]:
         summary = stage["evaluation"]
-        # an env without a collision flag (MSViper/Terrain-v0) has no collision rate
-        collision = summary.get("collision_rate")
-        collision_text = "n/a" if collision is None else f"{collision:.0%}"
+        # an env without a collision flag (MSViper/Terrain-v0) has no collision rate, one
+        # without a success flag (highway-env) no success rate
         print(
             f"{stage['scenario']:>12}: {stage['timesteps']:>9} steps  "
-            f"success {summary['success_rate']:.0%}  collision {collision_text}  "
+            f"success {_rate(summary.get('success_rate'))}  "
+            f"collision {_rate(summary.get('collision_rate'))}  "
             f"reward/ts {summary['reward_per_timestep']:.3f}"
         )
     print(f"expert: {result.model_path}\nmanifest: {result.manifest_path}")
