@@ -48,7 +48,7 @@ from msviper_gym.envs.findfollow.generator import WarehouseLayout, sample_layout
 from msviper_gym.envs.findfollow.scenarios import Scenario, ScenarioError, ScenarioSet
 from msviper_gym.envs.indoor.lidar import beam_tables, cast_scan
 from msviper_gym.envs.indoor.sim import InvalidActionError, raw_observation_space
-from msviper_gym.envs.indoor.world import WorldBatch
+from msviper_gym.envs.indoor.world import WorldBatch, step_worlds
 from msviper_gym.sensors import LidarSpec
 
 __all__ = ["GOAL_SOURCES", "FindFollowSimulation"]
@@ -90,14 +90,15 @@ def _advance(
     pauses: NDArray[np.int64], prev_action: NDArray[np.int64], scan64: NDArray[np.float64],
     scan32: NDArray[np.float32], goal_obs: NDArray[np.float32], reward: NDArray[np.float64],
     terminated: NDArray[np.bool_], truncated: NDArray[np.bool_], ray: NDArray[np.float64],
-    cand: NDArray[np.float64],
+    cand: NDArray[np.float64], world_goal: NDArray[np.float64],
 ) -> None:
     """Detector, goal rule, following, rewards, episode ends and pauses of the ``mask`` rows.
 
     Called after each physics step, and with ``resetting`` after a reset (then only the
     observation side runs: no step is counted, no reward, no pause). ``ray`` is scratch:
     ``[x, y, heading, cos, sin, fov_lo, step, max_range, out]``; ``cand`` scratch rows for the
-    segments near the sight line (at least as many as any world has).
+    segments near the sight line (at least as many as any world has). The chosen goal is
+    also written to the world batch's ``world_goal`` rows (what the world kernel senses next).
     """
     for b in range(mask.shape[0]):
         if not mask[b]:
@@ -293,10 +294,55 @@ def _advance(
         fs[b, F_GOAL_X] = gx
         fs[b, F_GOAL_Y] = gy
         fs[b, F_GOAL_DIST] = gd
+        world_goal[b, 0] = gx
+        world_goal[b, 1] = gy
         for k in range(scan64.shape[1]):
             scan32[b, k] = scan64[b, k]
         goal_obs[b, 0] = min(gd, c[C_MAX_GOAL])
         goal_obs[b, 1] = ga
+
+
+@njit(cache=True)
+def _step_batch(
+    mask: NDArray[np.bool_], actions: NDArray[np.int64], table: NDArray[np.float64],
+    command: NDArray[np.float64], pose: NDArray[np.float64], velocity: NDArray[np.float64],
+    robot_params: NDArray[np.float64], goal: NDArray[np.float64], segs: NDArray[np.float64],
+    n_segs: NDArray[np.int64], circles: NDArray[np.float64], n_circles: NDArray[np.int64],
+    ped_pos: NDArray[np.float64], ped_vel: NDArray[np.float64], ped_radius: NDArray[np.float64],
+    ped_speed: NDArray[np.float64], ped_wp: NDArray[np.float64], ped_n_wp: NDArray[np.int64],
+    ped_wp_index: NDArray[np.int64], n_peds: NDArray[np.int64], crowd_params: NDArray[np.float64],
+    beam_cos: NDArray[np.float64], beam_sin: NDArray[np.float64],
+    lidar_params: NDArray[np.float64], scan64: NDArray[np.float64], collided: NDArray[np.bool_],
+    min_ped: NDArray[np.float64], goal_polar: NDArray[np.float64], acc: NDArray[np.float64],
+    consts: NDArray[np.float64], fs: NDArray[np.float64], ints: NDArray[np.int64],
+    pauses: NDArray[np.int64], prev_action: NDArray[np.int64], scan32: NDArray[np.float32],
+    goal_obs: NDArray[np.float32], reward: NDArray[np.float64], terminated: NDArray[np.bool_],
+    truncated: NDArray[np.bool_], ray: NDArray[np.float64], cand: NDArray[np.float64],
+) -> int:
+    """One whole step of the ``mask`` rows in one call (one dispatch instead of several).
+
+    Looks up each action's ``(v, ω)`` in ``table``, advances the worlds with the indoor
+    env's :func:`~msviper_gym.envs.indoor.world.step_worlds` and runs :func:`_advance`.
+    Returns the first ``mask`` row whose action is outside ``table`` (then nothing has
+    moved), or -1.
+    """
+    n_actions = table.shape[0]
+    for b in range(mask.shape[0]):
+        if mask[b] and (actions[b] < 0 or actions[b] >= n_actions):
+            return b
+    for b in range(mask.shape[0]):
+        a = actions[b] if mask[b] else 0
+        command[b, 0] = table[a, 0]
+        command[b, 1] = table[a, 1]
+    step_worlds(mask, command, pose, velocity, robot_params, goal, segs, n_segs, circles,
+                n_circles, ped_pos, ped_vel, ped_radius, ped_speed, ped_wp, ped_n_wp,
+                ped_wp_index, n_peds, crowd_params, beam_cos, beam_sin, lidar_params, scan64,
+                collided, min_ped, goal_polar, acc)
+    _advance(mask, False, actions, pose, velocity, collided, segs, n_segs, circles, n_circles,
+             ped_pos, ped_vel, ped_radius, ped_speed, ped_wp, ped_wp_index, consts, fs, ints,
+             pauses, prev_action, scan64, scan32, goal_obs, reward, terminated, truncated, ray,
+             cand, goal)
+    return -1
 
 
 def _constants(s: Scenario, dt: float, max_goal: float) -> NDArray[np.float64]:
@@ -456,8 +502,7 @@ class FindFollowSimulation:
                  w.n_segments, w.circles, w.n_circles, w.ped_pos, w.ped_vel, w.ped_radius,
                  w.ped_speed, w.ped_waypoints, w.ped_wp_index, self.consts, self.fs, self.ints,
                  self.pauses, self.prev_action, w.scan, self.scan, self.goal_obs, self._reward,
-                 self._terminated, self._truncated, self._ray, self._cand)
-        w.goal[mask] = self.fs[mask, F_GOAL_X:F_GOAL_Y + 1]
+                 self._terminated, self._truncated, self._ray, self._cand, w.goal)
 
     def step(
         self,
@@ -474,19 +519,22 @@ class FindFollowSimulation:
         if mask is None:
             mask = self._all
         actions = np.asarray(actions, dtype=np.int64)
-        n_actions = self.velocity_table.shape[0]
-        bad = np.flatnonzero(mask & ((actions < 0) | (actions >= n_actions)))
-        if bad.size:
-            b = int(bad[0])
+        if actions.shape != mask.shape:
+            actions = np.ascontiguousarray(np.broadcast_to(actions, mask.shape))
+        w = self.world
+        b = _step_batch(mask, actions, self.velocity_table, self._command, w.pose, w.velocity,
+                        self.robot_params, w.goal, w.segments, w.n_segments, w.circles,
+                        w.n_circles, w.ped_pos, w.ped_vel, w.ped_radius, w.ped_speed,
+                        w.ped_waypoints, w.ped_n_waypoints, w.ped_wp_index, w.n_peds,
+                        self.crowd_params, self.beam_cos, self.beam_sin, self.lidar_params,
+                        w.scan, w.collided, w.min_ped, w.goal_polar, w.acc, self.consts, self.fs,
+                        self.ints, self.pauses, self.prev_action, self.scan, self.goal_obs,
+                        self._reward, self._terminated, self._truncated, self._ray, self._cand)
+        if b >= 0:
             raise InvalidActionError(
                 f"action {int(actions[b])} (env {b}) is outside the {self.action_table.name!r} "
-                f"action set (ids 0..{n_actions - 1})"
+                f"action set (ids 0..{self.velocity_table.shape[0] - 1})"
             )
-        np.take(self.velocity_table, np.where(mask, actions, 0), axis=0, out=self._command)
-        w = self.world
-        w.step(mask, self._command, self.robot_params, self.crowd_params, self.beam_cos,
-               self.beam_sin, self.lidar_params)
-        self._run(mask, False, actions)
         return self._reward, self._terminated, self._truncated
 
     # ------------------------------------------------------------------------------------------
@@ -498,25 +546,26 @@ class FindFollowSimulation:
     def info(self, i: int) -> dict[str, Any]:
         """The info dict of world ``i`` after its latest reset or step."""
         world = self.world
-        ints = self.ints[i]
-        fs = self.fs[i]
-        v = float(world.velocity[i, 0])
+        ints = self.ints[i].tolist()  # Python ints and floats: cheaper to read one by one
+        fs = self.fs[i].tolist()
+        velocity = world.velocity[i].copy()
+        steps = ints[I_STEPS]
         return {
             "is_success": bool(ints[I_SUCCESS]),
             "collision": bool(world.collided[i]),
             "timeout": bool(ints[I_TIMEOUT]),
             "lost": bool(ints[I_LOST]),
             "target_visible": bool(ints[I_VISIBLE]),
-            "target_distance": float(fs[F_TDIST]),
+            "target_distance": fs[F_TDIST],
             "following": bool(ints[I_FOLLOWING]),
-            "following_share": self.following_share(i),
-            "goal_source": GOAL_SOURCES[int(ints[I_SOURCE])],
-            "goal_distance": float(fs[F_GOAL_DIST]),
+            "following_share": ints[I_FOLLOW_STEPS] / steps if steps else 0.0,
+            "goal_source": GOAL_SOURCES[ints[I_SOURCE]],
+            "goal_distance": fs[F_GOAL_DIST],
             "exited": bool(ints[I_EXITED]),
-            "path_length": float(fs[F_PATH]),
+            "path_length": fs[F_PATH],
             "min_ped_distance": float(world.min_ped[i]),
-            "executed_velocity": world.velocity[i].copy(),
-            "stopped": abs(v) < self.robot.stop_threshold,
+            "executed_velocity": velocity,
+            "stopped": abs(float(velocity[0])) < self.robot.stop_threshold,
             "scenario": self.scenario_names[i],
         }
 
