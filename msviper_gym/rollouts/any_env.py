@@ -112,6 +112,9 @@ class ScenarioSetFactory:
         """Make ``scenario``'s env, flattened and named; ``seed`` seeds its action space."""
         stage = self._stage(scenario)
         kwargs = stage.make_kwargs()
+        # again here: a factory unpickled in a worker process or Ray task skipped __init__, and
+        # the worker has not imported the modules that register the ids (a no-op once imported)
+        self.scenario_set.import_modules()
         try:
             env = gym.make(stage.env_id, **kwargs)
         except gym.error.Error as exc:
