@@ -59,12 +59,17 @@ except Exception:  # pragma: no cover - exercised only without numba
 
 
 __all__ = [
+    "CHECK_CHUNK_BYTES",
     "HAVE_NUMBA",
     "LOCKSTEP_BLOCK",
+    "any_nonfinite",
     "apply_rows",
     "boxes",
+    "check_chunk_rows",
+    "check_route_rows",
     "fill_paths",
     "first_nonfinite",
+    "first_nonfinite_rows",
     "preorder",
     "route",
     "route_rows",
@@ -99,19 +104,30 @@ def _apply_rows_py(X, feature, threshold, left, right, action, want_action, out)
     return -1
 
 
-def _first_nonfinite_py(X, start, stop):  # type: ignore[no-untyped-def]
-    """The first row in ``[start, stop)`` of ``X`` holding NaN or an infinity, or ``-1``.
+def _any_nonfinite_py(bits, exponent):  # type: ignore[no-untyped-def]
+    """Whether some value of ``bits`` is NaN or an infinity.
 
-    ``v - v`` is 0 for every finite value and NaN for NaN and the infinities; the per-row test
-    is an integer OR, so the loop over a row's values vectorises without reordering float sums.
+    ``bits`` is a 1-D view of float data as unsigned integers of the same width (``uint32``
+    for float32, ``uint64`` for float64) and ``exponent`` the mask of the exponent bits: a value
+    is NaN or infinite exactly when all of them are set. The loop is an integer ``max`` over
+    ``bits & exponent``, which the compiler turns into wide vector instructions (no float
+    comparison, no order of float operations to keep), so the check runs at memory speed.
     """
-    m = X.shape[1]
+    top = exponent ^ exponent
+    for i in range(bits.shape[0]):
+        top = max(top, bits[i] & exponent)
+    return top == exponent
+
+
+def _first_nonfinite_rows_py(bits, exponent, start, stop):  # type: ignore[no-untyped-def]
+    """The first row in ``[start, stop)`` of the 2-D ``bits`` holding NaN or an infinity, or
+    ``-1``; ``bits``/``exponent`` as for :func:`any_nonfinite` (any memory layout)."""
+    m = bits.shape[1]
     for r in range(start, stop):
-        bad = 0
+        top = exponent ^ exponent
         for j in range(m):
-            v = X[r, j]
-            bad |= v - v != 0.0
-        if bad:
+            top = max(top, bits[r, j] & exponent)
+        if top == exponent:
             return r
     return -1
 
@@ -169,6 +185,34 @@ def _route_rows_py(
         else:
             for k in range(m):
                 out[s + k] = node[k]
+    return -1
+
+
+def _check_route_rows_py(
+    bits, exponent, chunk, X, kfeat, threshold, kchild, inner, feature, left, right, action,
+    want_action, out,
+):  # type: ignore[no-untyped-def]
+    """:func:`route_rows` over chunks of ``chunk`` rows, each checked for NaN/infinity first.
+
+    ``X`` must be C-contiguous and ``bits`` its memory as one flat unsigned-int view (see
+    :func:`any_nonfinite`). A chunk is small enough to stay in the core's cache between its
+    check (which reads all its values) and its routing (which then reads them from the cache).
+    Returns ``-1``; or ``n + s``, ``s`` the first row of the first chunk holding NaN or an
+    infinity (the chunk is not routed and later ones are not looked at); or the first row that
+    met a NaN on its path (which a checked chunk cannot hold).
+    """
+    n = X.shape[0]
+    m = X.shape[1]
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        if any_nonfinite(bits[s * m : e * m], exponent):
+            return n + s
+        r = route_rows(
+            X[s:e], kfeat, threshold, kchild, inner, feature, left, right, action, want_action,
+            out[s:e],
+        )
+        if r >= 0:
+            return s + r
     return -1
 
 
@@ -242,8 +286,10 @@ def _boxes_py(order, count, feature, threshold, left, right, lower, upper):  # t
 
 
 apply_rows = _jit(_apply_rows_py)
-first_nonfinite = _jit(_first_nonfinite_py)
+any_nonfinite = _jit(_any_nonfinite_py)
+first_nonfinite_rows = _jit(_first_nonfinite_rows_py)
 route_rows = _jit(_route_rows_py)
+check_route_rows = _jit(_check_route_rows_py)
 preorder = _jit(_preorder_py)
 fill_paths = _jit(_fill_paths_py)
 boxes = _jit(_boxes_py)
@@ -251,10 +297,50 @@ boxes = _jit(_boxes_py)
 
 _ROUTE_FAILED: list[str] = []
 
+#: The unsigned integer of the same width, and the mask of the exponent bits, per float dtype.
+_EXPONENT_BITS = {
+    np.dtype(np.float32): (np.uint32, np.uint32(0x7F800000)),
+    np.dtype(np.float64): (np.uint64, np.uint64(0x7FF0000000000000)),
+}
 
-#: Rows checked for NaN/infinity and then routed together by :func:`route` with ``check``:
-#: small enough that the routing finds them still in the cache.
-CHECK_CHUNK = 4096
+
+def _as_bits(X: Any) -> tuple[Any, Any]:
+    """``X`` (native float32/float64, any layout) viewed as unsigned ints, and its exponent mask."""
+    uint, exponent = _EXPONENT_BITS[X.dtype]
+    return X.view(uint), exponent
+
+
+def _first_nonfinite_bits(bits: Any, exponent: Any, start: int, stop: int, flat: bool) -> int:
+    """:func:`first_nonfinite` on a bit view; ``flat``: the view is C-contiguous."""
+    if start >= stop:
+        return -1
+    if flat and not any_nonfinite(bits[start:stop].reshape(-1), exponent):
+        return -1  # the common case: one vectorised pass over the rows' memory
+    return int(first_nonfinite_rows(bits, exponent, start, stop))
+
+
+def first_nonfinite(X: Any, start: int, stop: int) -> int:
+    """The first row in ``[start, stop)`` of ``X`` (a native float32/float64 2-D array in any
+    memory layout) holding NaN or an infinity, or ``-1``.
+
+    A C-contiguous block is checked in one pass over its memory (:func:`any_nonfinite`); only a
+    block that holds a bad value, or one in another layout, is scanned row by row
+    (:func:`first_nonfinite_rows`). Huge finite values are fine.
+    """
+    bits, exponent = _as_bits(X)
+    return _first_nonfinite_bits(bits, exponent, int(start), int(stop), X.flags.c_contiguous)
+
+
+#: Bytes of observations checked for NaN/infinity and then routed together by :func:`route`
+#: with ``check``: small enough that the routing finds them still in a core's cache.
+CHECK_CHUNK_BYTES = 512 * 1024
+
+
+def check_chunk_rows(X: Any) -> int:
+    """Rows per chunk of :func:`route` with ``check``: ``CHECK_CHUNK_BYTES`` of ``X``'s rows,
+    a whole number of lockstep blocks (at least one)."""
+    row_bytes = max(1, X.shape[1] * X.itemsize)
+    return max(1, CHECK_CHUNK_BYTES // row_bytes // LOCKSTEP_BLOCK) * LOCKSTEP_BLOCK
 
 
 def route(
@@ -264,54 +350,63 @@ def route(
     """Run :func:`route_rows` (or :func:`apply_rows` where the former cannot be compiled).
 
     Returns ``-1``, or the first row that met a NaN on its path. With ``check``, every value is
-    also checked for NaN and infinity (:func:`first_nonfinite`), chunk by chunk just before the
-    chunk is routed, so the routing reads rows the check has brought into the cache; the first
-    bad row ``r`` is returned as ``len(X) + r``. The compiled kernels release the GIL.
+    also checked for NaN and infinity, chunk by chunk (:func:`check_chunk_rows`) just before the
+    chunk is routed, so the routing reads rows the check has brought into the cache: for a
+    C-contiguous ``X`` in one compiled loop (:func:`check_route_rows`), else chunk by chunk with
+    :func:`first_nonfinite`. The first bad row ``r`` is returned as ``len(X) + r``. The
+    compiled kernels release the GIL.
     """
+    args = (kfeat, threshold, kchild, inner, feature, left, right, action, want_action)
     if not check:
-        return _route(X, kfeat, threshold, kchild, inner, feature, left, right, action,
-                      want_action, out)  # fmt: skip
+        return _route(X, *args, out)
     n = X.shape[0]
-    for s in range(0, n, CHECK_CHUNK):
-        e = min(s + CHECK_CHUNK, n)
-        r = int(first_nonfinite(X, s, e))
+    bits, exponent = _as_bits(X)
+    chunk = check_chunk_rows(X)
+    flat = X.flags.c_contiguous
+    if flat and not _ROUTE_FAILED:
+        r = _compiled(check_route_rows, bits.reshape(-1), exponent, chunk, X, *args, out)
+        if r is not None:
+            if r >= n:  # the chunk from row r - n holds the first bad value
+                return n + int(first_nonfinite_rows(bits, exponent, r - n, n))
+            return r
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        r = _first_nonfinite_bits(bits, exponent, s, e, flat)
         if r >= 0:
             return n + r
-        r = _route(X[s:e], kfeat, threshold, kchild, inner, feature, left, right, action,
-                   want_action, out[s:e])  # fmt: skip
+        r = _route(X[s:e], *args, out[s:e])
         if r >= 0:  # pragma: no cover - a checked chunk has no NaN
             return s + r
     return -1
 
 
+def _compiled(kernel: Callable[..., Any], *args: Any) -> int | None:
+    """``kernel(*args)``, or ``None`` (after one warning) where numba cannot compile the block
+    kernels; callers then use the row-by-row kernel."""
+    if _ROUTE_FAILED:
+        return None
+    try:
+        return int(kernel(*args))
+    except Exception as exc:  # pragma: no cover - only where numba cannot build the kernel
+        if HAVE_NUMBA and not isinstance(exc, _numba.core.errors.NumbaError | RuntimeError):
+            raise
+        _ROUTE_FAILED.append(repr(exc))
+        warnings.warn(
+            f"msviper_gym.tree: the block prediction kernel could not be compiled ({exc!r}); "
+            "using the row-by-row kernel",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+        return None
+
+
 def _route(
     X, kfeat, threshold, kchild, inner, feature, left, right, action, want_action, out
 ) -> int:  # type: ignore[no-untyped-def]
-    if not _ROUTE_FAILED:
-        try:
-            return int(
-                route_rows(
-                    X,
-                    kfeat,
-                    threshold,
-                    kchild,
-                    inner,
-                    feature,
-                    left,
-                    right,
-                    action,
-                    want_action,
-                    out,
-                )
-            )
-        except Exception as exc:  # pragma: no cover - only where numba cannot build the kernel
-            if HAVE_NUMBA and not isinstance(exc, _numba.core.errors.NumbaError | RuntimeError):
-                raise
-            _ROUTE_FAILED.append(repr(exc))
-            warnings.warn(
-                f"msviper_gym.tree: the block prediction kernel could not be compiled ({exc!r}); "
-                "using the row-by-row kernel",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+    r = _compiled(
+        route_rows, X, kfeat, threshold, kchild, inner, feature, left, right, action,
+        want_action, out,
+    )
+    if r is not None:
+        return r
     return int(apply_rows(X, feature, threshold, left, right, action, want_action, out))

@@ -32,7 +32,7 @@ def four_threads(monkeypatch: pytest.MonkeyPatch) -> None:
     """Split into 4 chunks of at least 1,000 rows, whatever the machine has."""
     monkeypatch.setattr(core, "_n_threads", lambda: 4)
     monkeypatch.setattr(core, "PARALLEL_MIN_ROWS", 1000)
-    monkeypatch.setattr(_kernels, "CHECK_CHUNK", 300)
+    monkeypatch.setattr(_kernels, "CHECK_CHUNK_BYTES", 300 * N_FEATURES * 8)  # 256-512 rows
 
 
 def batch(n: int, dtype, seed: int = 1) -> np.ndarray:
@@ -67,20 +67,29 @@ def test_a_nan_on_a_path_names_the_first_row_over_all_chunks(fitted, four_thread
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("layout", ["C", "F", "strided", "row-by-row kernel"])
 def test_the_policy_refuses_nan_or_infinity_anywhere_naming_the_first(
-    fitted, four_threads, dtype
+    fitted, four_threads, dtype, layout, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     _, tree = fitted
     used = set(tree.feature[tree.feature >= 0].tolist())
     unused = next(f for f in range(N_FEATURES) if f not in used)
     policy = TreePolicy.from_tree(tree, (gym.spaces.Box(-np.inf, np.inf, (N_FEATURES,)),
                                          gym.spaces.Discrete(5)))  # fmt: skip
+    if layout == "row-by-row kernel":  # where numba cannot build the block kernels
+        monkeypatch.setattr(_kernels, "_ROUTE_FAILED", ["no numba"])
+    arrange = {"F": np.asfortranarray, "strided": lambda a: np.repeat(a, 2, axis=0)[::2]}.get(
+        layout, lambda a: a
+    )
     for value in (np.nan, np.inf, -np.inf):
         X = batch(5003, dtype)
         X[3999, 2] = value
         X[2600, unused] = value  # a feature no node reads: still refused, and named first
+        X[2601, 0] = value  # same chunk, a later row
         with pytest.raises(ObservationError, match=rf"value {value} at index \(2600, {unused}\)"):
-            policy.predict(X)
+            policy.predict(arrange(X))
+    X = arrange(batch(5003, dtype))
+    np.testing.assert_array_equal(policy.predict(X)[0], tree.predict(X))
     X = batch(5003, dtype)
     tree.predict(np.where(np.arange(N_FEATURES) == unused, np.inf, X))  # the raw tree allows it
 
@@ -94,6 +103,37 @@ def test_first_nonfinite_finds_the_first_bad_row() -> None:
     assert _kernels.first_nonfinite(X, 0, 31) == -1
     big = np.full((3, 4), np.finfo(np.float64).max)  # huge but finite values are fine
     assert _kernels.first_nonfinite(big, 0, 3) == -1
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_bit_check_agrees_with_isfinite_on_every_kind_of_value(dtype) -> None:
+    info = np.finfo(dtype)
+    uint = np.uint32 if dtype == np.float32 else np.uint64
+    payload_nan = (np.array([np.nan], dtype).view(uint) | uint(1)).view(dtype)[0]  # quiet, payload
+    fine = [0.0, -0.0, 1.0, -1.0, info.max, -info.max, info.tiny, info.smallest_subnormal]
+    bad = [np.nan, -np.nan, np.inf, -np.inf, payload_nan]
+    for values, expected in ((fine, False), *(([*fine, b], True) for b in bad)):
+        a = np.array(values, dtype=dtype)
+        assert bool(np.any(~np.isfinite(a))) is expected
+        assert bool(_kernels.any_nonfinite(a.view(uint), _kernels._EXPONENT_BITS[a.dtype][1])) is expected
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("layout", ["C", "F", "strided"])
+def test_first_nonfinite_is_the_same_in_every_memory_layout(dtype, layout) -> None:
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        X = rng.normal(size=(97, 9)).astype(dtype)
+        bad_rows = rng.choice(97, size=int(rng.integers(0, 4)), replace=False)
+        for r in bad_rows:
+            X[r, rng.integers(0, 9)] = rng.choice([np.nan, np.inf, -np.inf])
+        if layout == "F":
+            X = np.asfortranarray(X)
+        elif layout == "strided":
+            X = np.repeat(X, 2, axis=1)[:, ::2]
+        start, stop = sorted(rng.integers(0, 98, size=2).tolist())
+        rows = [r for r in range(start, stop) if not np.isfinite(X[r]).all()]
+        assert _kernels.first_nonfinite(X, start, stop) == (rows[0] if rows else -1)
 
 
 def test_small_batches_stay_on_the_calling_thread(fitted, monkeypatch: pytest.MonkeyPatch) -> None:
