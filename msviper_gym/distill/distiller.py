@@ -234,6 +234,9 @@ class Distiller(BaseEstimator):
         Summary of the aggregated dataset D.
     scenarios_, eval_scenarios_, weighting_:
         The resolved scenario lists and weighting.
+
+    A fitted run's tree can be refit at another capacity on the data the run collected
+    (:meth:`refit`).
     """
 
     def __init__(
@@ -776,6 +779,69 @@ class Distiller(BaseEstimator):
         base, extra = divmod(total, n_stages)
         per_stage = [base + (1 if p >= n_stages - extra else 0) for p in range(n_stages)]
         return [(e, i, p, m) for p, e in enumerate(scenarios) for i in range(per_stage[p])]
+
+    def refit(
+        self, dataset: AggregatedDataset, max_leaf_nodes: int | None, *,
+        iteration: int | None = None,
+    ) -> Any:
+        """The tree iteration ``iteration`` of this fitted run (default: the selected one,
+        ``best_index_``) refit at another capacity: a :class:`~msviper_gym.tree.DecisionTree`.
+
+        ``dataset`` is the run's aggregated D, its chunks in iteration order, at least up to
+        ``iteration`` (later chunks are ignored), e.g. read back from ``run_dir``. D' is drawn
+        from it exactly as that iteration drew it (the same stage weights w_e, sample size,
+        hold-out, weighting and seed), and CART is fit on it with the run's other settings
+        at ``max_leaf_nodes`` (leaves; ``None``: grown to purity). At the iteration's own
+        capacity the result is that iteration's tree, node for node.
+
+        It is a refit, not a re-run: D holds the states this run's students visited, so it
+        does not show how DAgger's data would change with a smaller or larger student.
+        """
+        from msviper_gym.tree import DecisionTree
+
+        if not hasattr(self, "history_"):
+            raise DistillerParamError("refit needs a fitted Distiller; call fit first")
+        best = int(self.best_index_ if iteration is None else iteration)
+        if not 0 <= best < len(self.history_):
+            raise DistillerParamError(
+                f"iteration must be in 0 .. {len(self.history_) - 1}, got {iteration!r}"
+            )
+        if max_leaf_nodes is not None:
+            _positive_int("max_leaf_nodes", max_leaf_nodes, minimum=2)
+        chunks = list(dataset)[: best + 1]
+        if len(chunks) != best + 1:
+            raise DistillerParamError(
+                f"refit of iteration {best} needs D's chunks of iterations 0 .. {best}; the "
+                f"dataset has {len(chunks)}"
+            )
+        data = AggregatedDataset(chunks)
+        scenarios = list(self.scenarios_)
+        X, y, w, _ = self._draw(
+            data,
+            self.weighting_,
+            derive_seed(self.seed, _STREAM_SAMPLE, best),
+            stage_of_row=np.concatenate(
+                [np.full(len(c), int(self.history_[k]["stage"]), dtype=np.int64)
+                 for k, c in enumerate(chunks)]
+            ),
+            n_stages=len(scenarios),
+            scenarios=scenarios,
+            weights=stage_weights(self.stage_weights, len(scenarios)),
+        )
+        clf = self._cart(derive_seed(self.seed, _STREAM_CART, best), max_leaf_nodes)
+        clf.fit(X, y, sample_weight=w)
+        own = self.candidates_[best]
+        action_names = own.action_names
+        if action_names is not None and int(clf.classes_.max()) >= len(action_names):
+            action_names = None
+        return DecisionTree.from_sklearn(
+            clf,
+            feature_names=own.feature_names,
+            action_names=action_names,
+            layout=own.layout,
+            metadata={"refit": {"max_leaf_nodes": max_leaf_nodes, "iteration": best,
+                                "seed": int(self.seed)}},
+        )
 
     def _capacities(self) -> list[Any]:
         if self.max_leaf_nodes == "auto":

@@ -9,11 +9,19 @@ import json
 import numpy as np
 import pytest
 
-from msviper_gym.experiments.table1 import METHODS, Table1Config, Table1Error, run_table1
+from msviper_gym.experiments.table1 import (
+    METHODS,
+    PAPER_TABLE1,
+    Table1Config,
+    Table1Error,
+    paper_row,
+    run_table1,
+)
 from msviper_gym.experiments.table1.curves import size_against_samples
 from msviper_gym.experiments.table1.findings import (
     aggregate,
     capacity_to_reach,
+    episode_info_measures,
     findings,
     paired_difference,
     size_curve_summary,
@@ -120,7 +128,7 @@ def _entry(rpt: float, success: float, nodes: int | None) -> dict:
             "episodes": _episodes(rpt, success)}
 
 
-def synthetic_data(methods=("msviper", "ssviper")) -> dict:
+def synthetic_data(methods=("msviper", "ssviper"), env_id: str = "MSViper/Indoor-v0") -> dict:
     """Three seeds; MSVIPER above SSVIPER by 0.01 at every capacity in every seed."""
     per_seed = {}
     for s in range(3):
@@ -142,7 +150,8 @@ def synthetic_data(methods=("msviper", "ssviper")) -> dict:
         per_seed[str(s)] = row
     return {
         "command": "msviper experiment table1 (synthetic)",
-        "config": {**Table1Config(methods=tuple(methods)).__dict__, "methods": list(methods)},
+        "config": {**Table1Config(methods=tuple(methods), env_id=env_id).__dict__,
+                   "methods": list(methods)},
         "scenarios": ["empty", "crowd"],
         "final_stage": "crowd",
         "expert": {"path": "expert.zip", "fingerprint": "f", "env_kwargs": {}, "n_actions": 15},
@@ -190,6 +199,85 @@ def test_findings_say_what_the_numbers_show_either_way() -> None:
         row["msviper"], row["ssviper"] = row["ssviper"], row["msviper"]
     text = " ".join(findings(data, aggregate(data)))
     assert "MSVIPER is lower (the t interval excludes 0)" in text
+
+
+# ---------------------------------------------------------------------------- the paper's row
+def test_the_paper_row_is_the_one_of_the_env() -> None:
+    indoor, ff = paper_row("MSViper/Indoor-v0"), paper_row("MSViper/FindFollow-v0")
+    assert indoor.environment == "Obstacle Avoidance" and indoor.rows == PAPER_TABLE1
+    assert ff.environment == "Find & Follow"
+    # the paper's Table I, find & follow rows
+    assert ff.rows["expert"]["reward_per_timestep"] == 0.464
+    assert (ff.rows["ssviper"]["reward_per_timestep"], ff.rows["ssviper"]["nodes"],
+            ff.rows["ssviper"]["depth"]) == (0.097, 2073, 22)
+    assert (ff.rows["msviper"]["reward_per_timestep"], ff.rows["msviper"]["nodes"],
+            ff.rows["msviper"]["depth"]) == (0.19, 1681, 20)
+    # issue 8's bars are Indoor's; no issue set any for FindFollow
+    assert indoor.targets == {"share": 0.95, "points": 0.05, "max_nodes": 411}
+    assert ff.targets is None
+    assert paper_row("CartPole-v1") is None
+
+
+def test_findings_and_report_name_the_paper_row_of_the_env(tmp_path) -> None:
+    data = synthetic_data(env_id="MSViper/FindFollow-v0")
+    text = " ".join(findings(data, aggregate(data)))
+    assert "The paper (Find & Follow): 0.19 vs 0.097, MSVIPER higher." in text
+    assert "(paper: 41%)" in text and "(paper: 21%)" in text  # 0.19 / 0.464, 0.097 / 0.464
+    assert "1,681 vs 2,073, uncapped" in text
+    assert "Target" not in text and "411" not in text and "0.30 vs 0.23" not in text
+    write_report(data, tmp_path)
+    readme = (tmp_path / "README.md").read_text()
+    assert "its Find & Follow row of Table I" in readme
+    assert "| Expert NN | 0.152 [" in readme and "| 0.464 | 100% | n/a | n/a |" in readme
+    assert "| 0.19 | 41% | 1681 | 20 |" in readme and "| 0.097 | 21% | 2073 | 22 |" in readme
+    assert "obstacle" not in readme.lower() and "`empty`/`static`" not in readme
+    # Indoor keeps its row and its targets
+    indoor = synthetic_data()
+    text = " ".join(findings(indoor, aggregate(indoor)))
+    assert "The paper (Obstacle Avoidance): 0.30 vs 0.23, MSVIPER higher." in text
+    assert "(not met: ≥ 95%)" in text and "411 vs 2,651, uncapped" in text
+    # an env the paper has no row for: ours alone
+    other = synthetic_data(env_id="CartPole-v1")
+    text = " ".join(findings(other, aggregate(other)))
+    assert "paper" not in text.lower()
+    write_report(other, tmp_path / "other")
+    assert "Table I has no row for `CartPole-v1`" in (tmp_path / "other" / "README.md").read_text()
+
+
+def test_a_declared_episode_measure_is_aggregated_and_shown(tmp_path) -> None:
+    data = synthetic_data(env_id="MSViper/FindFollow-v0")
+    for row in data["per_seed"].values():
+        for k, (_name, e) in enumerate(r for r in row.items() if r[0] != "_seeds"):
+            share = 0.8 - 0.1 * k
+            for i, ep in enumerate(e["episodes"]):
+                ep["following_share"] = share + (0.05 if i % 2 else -0.05)
+            e["mean_following_share"] = share
+    assert episode_info_measures(data) == ["following_share"]
+    agg = aggregate(data)
+    assert agg["expert"]["mean_following_share"]["mean"] == pytest.approx(0.8)
+    assert agg["ssviper"]["mean_following_share"]["boot"]["mean"] == pytest.approx(0.6)
+    text = " ".join(findings(data, agg))
+    assert "following share 70% (expert 80%)" in text
+    write_report(data, tmp_path)
+    readme = (tmp_path / "README.md").read_text()
+    assert "following share [t]" in readme and "the env's per-episode `following_share`" in readme
+    # a measure some test lacks is not one
+    del data["per_seed"]["1"]["msviper"]["episodes"][0]["following_share"]
+    assert episode_info_measures(data) == []
+
+
+def test_the_analysis_linked_is_the_one_of_the_same_env(tmp_path) -> None:
+    parent = tmp_path / "table1"
+    (parent / "findfollow").mkdir(parents=True)
+    (parent / "ANALYSIS.md").write_text("# Indoor analysis\n")
+    (parent / "results.json").write_text(json.dumps({"config": {"env_id": "MSViper/Indoor-v0"}}))
+    write_report(synthetic_data(env_id="MSViper/FindFollow-v0"), parent / "findfollow")
+    assert "ANALYSIS.md" not in (parent / "findfollow" / "README.md").read_text()
+    (parent / "findfollow" / "ANALYSIS.md").write_text("# FindFollow analysis\n")
+    write_report(synthetic_data(env_id="MSViper/FindFollow-v0"), parent / "findfollow")
+    assert "[`ANALYSIS.md`](ANALYSIS.md)" in (parent / "findfollow" / "README.md").read_text()
+    write_report(synthetic_data(), parent / "standard")  # a variant of the parent's table
+    assert "[`../ANALYSIS.md`](../ANALYSIS.md)" in (parent / "standard" / "README.md").read_text()
 
 
 def test_the_sweep_figure_data_are_the_sweep_means_and_bands() -> None:
@@ -297,6 +385,7 @@ def test_a_tiny_two_seed_run_writes_the_report(tmp_path) -> None:
         "test_seeds"]
     readme = (out / "README.md").read_text()
     assert "msviper experiment table1 ..." in readme
+    assert data["paper"]["environment"] == "Obstacle Avoidance"
     # a resumed run reads every distillation and test back: the same numbers
     again = run_table1(Table1Config(**{**config.__dict__, "resume": True}), expert=expert,
                        verbose=False)
@@ -316,3 +405,26 @@ def test_rate_intervals_stay_between_zero_and_one() -> None:
         row["expert"]["success_rate"] = 1.0
     data["per_seed"]["0"]["expert"]["success_rate"] = 0.9
     assert aggregate(data)["expert"]["success_rate"]["hi"] == 1.0
+
+
+@pytest.mark.slow
+def test_a_tiny_findfollow_run_reports_its_paper_row_and_following_share(tmp_path) -> None:
+    config = Table1Config(
+        env_id="MSViper/FindFollow-v0", out=str(tmp_path / "ff"), seeds=(0,), budget=6,
+        n_trajectories=2, sample_size=300, n_eval_episodes=2, n_test_episodes=3,
+        trajectory_length=40, max_steps=40, max_leaf_nodes=16, capacities=(4, 16),
+        curve_samples=(20,), methods=("msviper", "ssviper"),
+    )
+    result = run_table1(config, expert=as_expert(steer, log_probs=steer_logits), verbose=False)
+    data = result.data
+    assert data["scenarios"] == ["exit", "find", "follow"] and data["final_stage"] == "follow"
+    assert data["paper"]["environment"] == "Find & Follow"
+    assert data["paper"]["rows"]["msviper"]["nodes"] == 1681
+    for name in ("expert", "msviper", "ssviper"):
+        e = data["per_seed"]["0"][name]
+        shares = [ep["following_share"] for ep in e["episodes"]]
+        assert len(shares) == 3 and all(0.0 <= s <= 1.0 for s in shares)
+        assert e["mean_following_share"] == pytest.approx(np.mean(shares))
+    readme = (result.out / "README.md").read_text()
+    assert "Find & Follow" in readme and "following share [t]" in readme
+    assert "`exit`, `find`" in readme  # the earlier stages, named

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from msviper_gym.experiments.spec import (
     EpisodeCaps,
@@ -18,9 +18,13 @@ __all__ = [
     "CAPACITIES",
     "LABELS",
     "METHODS",
+    "PAPER_ROWS",
     "PAPER_TABLE1",
+    "PAPER_TABLE1_FINDFOLLOW",
+    "PaperRow",
     "Table1Config",
     "Table1Error",
+    "paper_row",
 ]
 
 #: Table I of the paper, obstacle avoidance rows (runtime = the paper's "Runtime(s)" column).
@@ -29,6 +33,59 @@ PAPER_TABLE1: dict[str, dict[str, float | None]] = {
     "ssviper": {"reward_per_timestep": 0.23, "nodes": 2651, "depth": 25, "episode_time": 8.84},
     "msviper": {"reward_per_timestep": 0.30, "nodes": 411, "depth": 16, "episode_time": 7.59},
 }
+
+#: Table I of the paper, find & follow rows (the same columns).
+PAPER_TABLE1_FINDFOLLOW: dict[str, dict[str, float | None]] = {
+    "expert": {"reward_per_timestep": 0.464, "nodes": None, "depth": None,
+               "episode_time": 90.3726},
+    "ssviper": {"reward_per_timestep": 0.097, "nodes": 2073, "depth": 22, "episode_time": 51.00},
+    "msviper": {"reward_per_timestep": 0.19, "nodes": 1681, "depth": 20, "episode_time": 34.02},
+}
+
+
+@dataclass(frozen=True)
+class PaperRow:
+    """The paper's Table I rows for one of our envs.
+
+    Parameters
+    ----------
+    environment:
+        The paper's name of its environment (its Table I's first column).
+    rows:
+        policy (``expert``, ``ssviper``, ``msviper``) -> ``reward_per_timestep``, ``nodes``,
+        ``depth``, ``episode_time`` (the paper's "Runtime(s)").
+    targets:
+        Bars an issue set for MSVIPER on this env (``share`` of the expert's reward/ts,
+        success within ``points`` of the expert's, at most ``max_nodes`` nodes), or ``None``.
+    """
+
+    environment: str
+    rows: dict[str, dict[str, float | None]]
+    targets: dict[str, float] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The row as ``results.json`` keeps it."""
+        return {"environment": self.environment, "rows": self.rows, "targets": self.targets}
+
+
+#: The paper's Table I row of each env that has one (the key is the env id).
+PAPER_ROWS: dict[str, PaperRow] = {
+    "MSViper/Indoor-v0": PaperRow(
+        "Obstacle Avoidance", PAPER_TABLE1,
+        # issue 8: >= 95% of the expert's reward/ts, success within 5 points, <= 411 nodes
+        targets={"share": 0.95, "points": 0.05, "max_nodes": 411}),
+    "MSViper/FindFollow-v0": PaperRow("Find & Follow", PAPER_TABLE1_FINDFOLLOW),
+}
+
+
+def paper_row(env_id: str) -> PaperRow | None:
+    """The paper's Table I row for ``env_id`` (:data:`PAPER_ROWS`), ``None`` for an env the
+    paper has no row for (any other Gymnasium env)."""
+    return PAPER_ROWS.get(env_id)
+
+#: The measures of every test episode kept in ``results.json`` (beside them, the per-episode
+#: info an env declares, e.g. FindFollow-v0's ``following_share``).
+EPISODE_KEYS = ("seed", "length", "reward", "success", "collision", "timeout", "episode_time")
 
 #: The distillation presets Table I can compare, in report order
 #: (:mod:`msviper_gym.distill.presets`); ``bc-aggregated`` is the ablation (the old msviper).
@@ -43,7 +100,7 @@ LABELS = {
 }
 #: The capacities (max_leaf_nodes) of the sweep (our default).
 CAPACITIES = (16, 32, 64, 128, 256, 512)
-#: Crowd-stage sample counts of the tree-size-against-samples curve (our default).
+#: Final-stage sample counts of the tree-size-against-samples curve (our default).
 CURVE_SAMPLES = (250, 500, 1000, 2000, 4000, 8000)
 
 
@@ -81,7 +138,7 @@ class Table1Config(EpisodeCaps):
     capacities, no_sweep:
         The capacity sweep's leaf counts, or none (see :mod:`.sweep`).
     curve_samples:
-        The crowd-stage sample counts of the tree-size-against-samples curve (:mod:`.curves`).
+        The final-stage sample counts of the tree-size-against-samples curve (:mod:`.curves`).
     resume:
         Reuse ``out``: every distillation resumes from its run directory (``out/runs``), the
         report files are rewritten.
@@ -117,7 +174,7 @@ class Table1Config(EpisodeCaps):
         check="positive_ints", parse=int_list, metavar="L,L,..")
     no_sweep: bool = setting(False, "skip the capacity sweep", check="bool")
     curve_samples: tuple[int, ...] = setting(
-        CURVE_SAMPLES, "crowd-stage sample counts of the size-against-samples curve",
+        CURVE_SAMPLES, "final-stage sample counts of the size-against-samples curve",
         check="positive_ints", parse=int_list, metavar="N,N,..")
     resume: bool = setting(False, "reuse --out: resume every distillation from out/runs",
                            check="bool")

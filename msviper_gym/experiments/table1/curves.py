@@ -1,9 +1,9 @@
 """Tree size against samples, on the same target-stage states for every method.
 
 The paper's figure plots the size of the tree each method fits against the samples it used.
-Compared along a run, MSVIPER's early trees are fit on ``empty``/``static`` states (which
-need few nodes) and SSVIPER's on ``crowd`` states, so "smaller at equal samples" says more
-about the states than about the method. Here every point is fit on states of the **final
+Compared along a run, MSVIPER's early trees are fit on states of the earlier stages (on
+Indoor-v0 ``empty``/``static``, which need few nodes) and SSVIPER's on final-stage states, so
+"smaller at equal samples" says more about the states than about the method. Here every point is fit on states of the **final
 stage only**: for each method and seed, ``n`` rows drawn (uniformly, without replacement,
 seeded by ``(seed, n)``) from the final-stage rows of the D the method collected, labelled by
 the expert, fit by CART grown to purity (no capacity, no depth cap, no sample weights: the

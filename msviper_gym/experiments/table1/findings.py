@@ -11,12 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from msviper_gym.experiments.table1.config import LABELS, PAPER_TABLE1
+from msviper_gym.experiments.table1.config import EPISODE_KEYS, LABELS, PaperRow, paper_row
 from msviper_gym.experiments.table1.intervals import bootstrap_interval, t_interval
 
 __all__ = [
     "aggregate",
     "capacity_to_reach",
+    "episode_info_measures",
     "findings",
     "paired_difference",
     "size_curve_summary",
@@ -47,17 +48,40 @@ def _seeds(data: Mapping[str, Any]) -> list[str]:
     return list(data["per_seed"])
 
 
+def episode_info_measures(data: Mapping[str, Any]) -> list[str]:
+    """The per-episode info keys the env declared (FindFollow-v0's ``following_share``) that
+    every test of the run kept: each is a measure ``mean_<key>`` of :func:`aggregate`."""
+    keys: set[str] | None = None
+    for s in _seeds(data):
+        for name in _policies(data):
+            for r in data["per_seed"][s][name].get("episodes") or [{}]:
+                found = set(r) - set(EPISODE_KEYS)
+                keys = found if keys is None else keys & found
+    return sorted(keys or ())
+
+
+def _measures(data: Mapping[str, Any]) -> dict[str, str | None]:
+    return {**MEASURES, **{f"mean_{k}": k for k in episode_info_measures(data)}}
+
+
 def aggregate(data: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Per policy and measure: the t interval over seeds (``mean``, ``std``, ``lo``, ``hi``,
-    ``values``) and, for episode measures, ``boot`` (the bootstrap over episodes)."""
+    ``values``) and, for episode measures, ``boot`` (the bootstrap over episodes). The
+    measures are :data:`MEASURES` and ``mean_<key>`` of every declared per-episode info key
+    (:func:`episode_info_measures`; shares, so their t intervals are clipped to [0, 1])."""
     out: dict[str, dict[str, Any]] = {}
     seeds = _seeds(data)
     for name in _policies(data):
         rows = [data["per_seed"][s][name] for s in seeds]
         out[name] = {}
-        for key, row_key in MEASURES.items():
-            entry = t_interval([r.get(key) for r in rows], bounds=RATES.get(key))
-            if row_key is not None and all(r.get("episodes") for r in rows):
+        for key, row_key in _measures(data).items():
+            bounds = RATES.get(key, (0.0, 1.0) if key not in MEASURES else None)
+            entry = t_interval([r.get(key) for r in rows], bounds=bounds)
+            if row_key is not None and all(
+                r.get("episodes") and (key in MEASURES or all(
+                    e.get(row_key) is not None for e in r["episodes"]))
+                for r in rows
+            ):
                 entry["boot"] = bootstrap_interval([r["episodes"] for r in rows], row_key)
             out[name][key] = entry
     return out
@@ -192,47 +216,81 @@ def _verdict(diff: Mapping[str, Any]) -> str:
     return "not distinguishable (the t interval includes 0)"
 
 
+def _paper(data: Mapping[str, Any], paper: PaperRow | str | None) -> PaperRow | None:
+    if paper is None or isinstance(paper, PaperRow):
+        return paper
+    return paper_row(data["config"]["env_id"])
+
+
+def _num(x: float) -> str:
+    """A paper figure as the paper prints it (two decimals, three where it gives three)."""
+    return f"{x:.2f}" if round(x, 2) == x else f"{x:.3f}"
+
+
+def _higher(a: float, b: float) -> str:
+    return "higher" if a > b else "lower" if a < b else "equal"
+
+
 def findings(data: Mapping[str, Any], agg: Mapping[str, Mapping[str, Any]],
-             paper: Mapping[str, Mapping[str, Any]] = PAPER_TABLE1) -> list[str]:
-    """Plain statements of what the run shows, beside the paper's Table I."""
+             paper: PaperRow | str | None = "env") -> list[str]:
+    """Plain statements of what the run shows, beside the paper's Table I row ``paper``
+    (default: the row of the run's env, :func:`~.config.paper_row`; ``None``: no paper)."""
     out: list[str] = []
+    row = _paper(data, paper)
+    rows = row.rows if row is not None else {}
+    env_name = f" ({row.environment})" if row is not None else ""
     methods = list(data["config"]["methods"])
+    infos = episode_info_measures(data)
     r_ex = agg["expert"]["reward_per_timestep"]["mean"]
-    p_ex = paper["expert"]["reward_per_timestep"]
+    p_ex = rows.get("expert", {}).get("reward_per_timestep")
     for m in methods:
         a = agg[m]
         r = a["reward_per_timestep"]["mean"]
-        p = paper.get(m, {}).get("reward_per_timestep")
+        p = rows.get(m, {}).get("reward_per_timestep")
         share = f"{_pct(r / r_ex)} of the expert's" if r_ex > 0 and r >= 0 else (
             f"{r - r_ex:+.3f} against the expert")
-        paper_text = f" (paper: {_pct(p / p_ex)})" if p is not None else ""
+        paper_text = f" (paper: {_pct(p / p_ex)})" if p is not None and p_ex else ""
+        info_text = "".join(
+            f"; {k.replace('_', ' ')} {_pct(a[f'mean_{k}']['mean'])} (expert "
+            f"{_pct(agg['expert'][f'mean_{k}']['mean'])})"
+            for k in infos if a[f"mean_{k}"]["mean"] is not None
+            and agg["expert"][f"mean_{k}"]["mean"] is not None)
         out.append(
             f"{LABELS[m]}: reward/ts {_iv(a['reward_per_timestep'])}, {share}{paper_text}; "
             f"success {_pct(a['success_rate']['mean'])} (expert "
-            f"{_pct(agg['expert']['success_rate']['mean'])}); "
+            f"{_pct(agg['expert']['success_rate']['mean'])}){info_text}; "
             f"{a['nodes']['mean']:.0f} nodes, depth {a['depth']['mean']:.1f}."
         )
     if "msviper" in methods and "ssviper" in methods:
         d = paired_difference(data, "msviper", "ssviper")
+        pm = rows.get("msviper", {}).get("reward_per_timestep")
+        ps = rows.get("ssviper", {}).get("reward_per_timestep")
+        paper_text = (f" The paper{env_name}: {_num(pm)} vs {_num(ps)}, MSVIPER "
+                      f"{_higher(pm, ps)}."
+                      if pm is not None and ps is not None else "")
         out.append(
             f"MSVIPER − SSVIPER reward/ts, seed by seed: {_iv(d)} (t over seeds); MSVIPER is "
-            f"{_verdict(d)}; higher in {d['wins']} of {d['n']} seeds. The paper: 0.30 vs 0.23, "
-            "MSVIPER higher."
+            f"{_verdict(d)}; higher in {d['wins']} of {d['n']} seeds.{paper_text}"
         )
         n_ms, n_ss = agg["msviper"]["nodes"]["mean"], agg["ssviper"]["nodes"]["mean"]
+        qm, qs = rows.get("msviper", {}).get("nodes"), rows.get("ssviper", {}).get("nodes")
+        paper_text = (f"; the paper{env_name}: {qm:,.0f} vs {qs:,.0f}, uncapped"
+                      if qm is not None and qs is not None else "")
         out.append(
             f"Tree size at the shared capacity: MSVIPER {n_ms:.0f} nodes, SSVIPER {n_ss:.0f} "
-            "(both capped at the same number of leaves, so size no longer separates them; the "
-            "paper: 411 vs 2,651, uncapped)."
+            f"(both capped at the same number of leaves, so size no longer separates them"
+            f"{paper_text})."
         )
-    if "msviper" in methods:
-        t = target_check(agg)
+    if "msviper" in methods and row is not None and row.targets:
+        g = row.targets
+        t = target_check(agg, share=g["share"], points=g["points"], max_nodes=g["max_nodes"])
         out.append(
             f"Target (MSVIPER at the default capacity): reward/ts {_pct(t['reward_share'])} of "
-            f"the expert's ({'met' if t['reward_met'] else 'not met'}: ≥ 95%), success "
-            f"{abs(100 * t['success_gap']):.0f} points "
+            f"the expert's ({'met' if t['reward_met'] else 'not met'}: ≥ {_pct(g['share'])}), "
+            f"success {abs(100 * t['success_gap']):.0f} points "
             f"{'below' if t['success_gap'] >= 0 else 'above'} the expert's "
-            f"({'met' if t['success_met'] else 'not met'}: ≤ 5), {t['nodes']:.0f} nodes "
-            f"({'met' if t['nodes_met'] else 'not met'}: ≤ 411)."
+            f"({'met' if t['success_met'] else 'not met'}: ≤ {100 * g['points']:.0f}), "
+            f"{t['nodes']:.0f} nodes ({'met' if t['nodes_met'] else 'not met'}: ≤ "
+            f"{g['max_nodes']:.0f})."
         )
     return out

@@ -30,7 +30,13 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from msviper_gym.experiments.table1.config import LABELS, PAPER_TABLE1, Table1Config, Table1Error
+from msviper_gym.experiments.table1.config import (
+    EPISODE_KEYS,
+    LABELS,
+    Table1Config,
+    Table1Error,
+    paper_row,
+)
 
 __all__ = ["Table1Result", "expert_env_kwargs", "run_table1"]
 
@@ -88,7 +94,9 @@ def _distiller(method: str, config: Table1Config, scenarios: list[str], seed: in
 
 
 def _episode_rows(ev: Any) -> list[dict[str, Any]]:
-    keep = ("seed", "length", "reward", "success", "collision", "timeout", "episode_time")
+    """Every test episode's row: :data:`EPISODE_KEYS` and the per-episode info the env
+    declares (FindFollow-v0's ``following_share``)."""
+    keep = (*EPISODE_KEYS, *ev.info.get("episode_info", ()))
     return [{k: row.get(k) for k in keep} for row in ev.episodes]
 
 
@@ -109,6 +117,8 @@ def _test(policy: Any, factory: Any, scenario: str, config: Table1Config, start:
         "collision_rate": s["collision_rate"],
         "timeout_rate": s["timeout_rate"],
         "mean_length": s["mean_length"],
+        # the means of the env's declared per-episode info (``mean_following_share``)
+        **{f"mean_{k}": s.get(f"mean_{k}") for k in ev.info.get("episode_info", ())},
         "episodes": _episode_rows(ev),
     }
     if cache is not None:
@@ -244,7 +254,7 @@ def run_table1(
                    "n_actions": int(next(iter(trees.values())).n_actions) if trees else None},
         "presets": _preset_settings(config),
         "per_seed": per_seed,
-        "paper": PAPER_TABLE1,
+        "paper": (row.to_dict() if (row := paper_row(config.env_id)) is not None else None),
         "wall_time": wall,
         "machine": f"{platform.platform()} ({os.cpu_count()} CPUs)",
         "created": datetime.now().isoformat(timespec="seconds"),

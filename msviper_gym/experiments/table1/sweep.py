@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from msviper_gym.errors import MsviperError
-from msviper_gym.experiments.table1.data import load_dataset, stage_of_rows
+from msviper_gym.experiments.table1.data import load_dataset
 
 __all__ = ["RefitMismatchError", "refit_trees"]
 
@@ -35,46 +35,16 @@ def refit_trees(distiller: Any, run_dir: str | Path, capacities: Sequence[int]) 
     """The selected iteration's D' of ``distiller`` (fitted, with run directory ``run_dir``)
     refit at each of ``capacities``: ``{max_leaf_nodes: DecisionTree}``.
 
-    The draw uses the distiller's own rule and the seeds of its selected iteration, so the
-    tree at the distiller's own (fixed) capacity equals ``distiller.tree_``; a difference
-    raises :class:`RefitMismatchError`.
+    Each tree is :meth:`~msviper_gym.distill.Distiller.refit` of the selected iteration: the
+    distiller's own draw with that iteration's seeds, so the tree at the distiller's own
+    (fixed) capacity equals ``distiller.tree_``; a difference raises
+    :class:`RefitMismatchError`.
     """
-    from msviper_gym.distill.distiller import _STREAM_CART, _STREAM_SAMPLE
-    from msviper_gym.distill.sampling import stage_weights
-    from msviper_gym.seeds import derive_seed
-    from msviper_gym.tree import DecisionTree
-
     d = distiller
     best = int(d.best_index_)
-    history = d.history_
     dataset = load_dataset(run_dir, upto=best)
-    scenarios = list(d.scenarios_)
-    X, y, w, _ = d._draw(
-        dataset,
-        d.weighting_,
-        derive_seed(d.seed, _STREAM_SAMPLE, best),
-        stage_of_row=stage_of_rows(dataset, history),
-        n_stages=len(scenarios),
-        scenarios=scenarios,
-        weights=stage_weights(d.stage_weights, len(scenarios)),
-    )
     selected = d.tree_
-    out: dict[int, Any] = {}
-    for capacity in capacities:
-        clf = d._cart(derive_seed(d.seed, _STREAM_CART, best), int(capacity))
-        clf.fit(X, y, sample_weight=w)
-        action_names = selected.action_names
-        if int(clf.classes_.max()) >= len(action_names):
-            action_names = None
-        tree = DecisionTree.from_sklearn(
-            clf,
-            feature_names=selected.feature_names,
-            action_names=action_names,
-            layout=selected.layout,
-            metadata={"refit": {"max_leaf_nodes": int(capacity), "iteration": best,
-                                "seed": int(d.seed)}},
-        )
-        out[int(capacity)] = tree
+    out: dict[int, Any] = {int(c): d.refit(dataset, int(c), iteration=best) for c in capacities}
     own = d.max_leaf_nodes
     if isinstance(own, int) and own in out:
         mine = out[own]

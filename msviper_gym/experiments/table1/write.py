@@ -12,10 +12,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from msviper_gym.experiments.table1.config import LABELS, PAPER_TABLE1
+from msviper_gym.experiments.table1.config import LABELS, paper_row
 from msviper_gym.experiments.table1.findings import (
     aggregate,
     capacity_to_reach,
+    episode_info_measures,
     findings,
     paired_difference,
     size_curve_summary,
@@ -55,6 +56,31 @@ def sweep_panels(data: Mapping[str, Any], sweep: Mapping[str, Any],
     return panels
 
 
+def _analysis_link(out: Path, env_id: str) -> str | None:
+    """The hand-written ``ANALYSIS.md`` of this report: in ``out``, else the parent folder's
+    when that folder's report is of the same env (a variant of the same table)."""
+    if (out / "ANALYSIS.md").is_file():
+        return "ANALYSIS.md"
+    parent = out.parent / "results.json"
+    if (out.parent / "ANALYSIS.md").is_file() and parent.is_file():
+        try:
+            same = json.loads(parent.read_text())["config"]["env_id"] == env_id
+        except (OSError, ValueError, KeyError, TypeError):
+            same = False
+        if same:
+            return "../ANALYSIS.md"
+    return None
+
+
+def _preset_value(data: Mapping[str, Any], key: str, methods: list[str]) -> Any:
+    """The value of a preset setting the methods share (``None`` when they differ or the data
+    has no presets)."""
+    values = {repr(s.get(key)) for m, s in (data.get("presets") or {}).items() if m in methods}
+    if len(values) != 1:
+        return None
+    return data["presets"][methods[0]].get(key)
+
+
 def _distil_seconds(entry: Mapping[str, Any]) -> float | None:
     """The seconds a distillation's iterations took (their recorded wall times summed)."""
     history = entry.get("history")
@@ -90,10 +116,13 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
              + " vs ".join(LABELS[m] for m in methods), ""]
     lines += ["Command:", "", "```", data.get("command") or "(library call: run_table1)", "```",
               ""]
-    for rel in ("ANALYSIS.md", "../ANALYSIS.md"):
-        if (out / rel).is_file():
-            lines += [f"What the numbers mean against the paper's: [`{rel}`]({rel}).", ""]
-            break
+    rel = _analysis_link(out, c["env_id"])
+    if rel is not None:
+        lines += [f"What the numbers mean against the paper's: [`{rel}`]({rel}).", ""]
+    paper = paper_row(c["env_id"])
+    rows = paper.rows if paper is not None else {}
+    infos = episode_info_measures(data)
+    n_cv = _preset_value(data, "n_eval_episodes", methods)
     n_actions = data["expert"].get("n_actions")
     lines.append(
         f"Expert `{data['expert']['path']}`"
@@ -109,8 +138,9 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
         "",
         f"Every method: the same budget of {c['budget']} expert-labelled trajectories, the "
         f"same capacity ({c['max_leaf_nodes']} leaves, at most {2 * c['max_leaf_nodes'] - 1} "
-        "nodes), the same selection (every candidate scored on the same 20 episodes of the "
-        "final stage). These are **our defaults**, fixed before running; the paper gives none "
+        "nodes), the same selection (every candidate scored on the same "
+        + (f"{n_cv} " if n_cv else "")
+        + "episodes of the final stage). These are **our defaults**, fixed before running; the paper gives none "
         "of N, M, n_s, n_cv or a capacity for Table I. Settings of each preset: "
         "`results.json` → `presets`.",
         "",
@@ -123,37 +153,52 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
         "",
     ]
     headers = ["policy", "reward/ts [t]", "reward/ts [boot]", "% of expert", "success [t]",
+               *[f"{k.replace('_', ' ')} [t]" for k in infos],
                "collision", "nodes", "depth", "episode time (s)", "paper reward/ts",
-               "paper nodes"]
+               "paper % of expert", "paper nodes", "paper depth"]
+    p_ex = rows.get("expert", {}).get("reward_per_timestep")
     table = []
     for name in ("expert", *methods):
         a = agg[name]
-        p = PAPER_TABLE1.get(name, {})
+        p = rows.get(name, {})
         r = a["reward_per_timestep"]["mean"]
+        p_r = p.get("reward_per_timestep")
         table.append([
             LABELS[name],
             _iv(a["reward_per_timestep"]),
             _iv(a["reward_per_timestep"].get("boot")),
             fmt(r / r_ex if r_ex else None, "percent", 2) if name != "expert" else "100%",
             _iv(a["success_rate"], "percent", 2),
+            *[_iv(a[f"mean_{k}"], "percent", 2) for k in infos],
             fmt(a["collision_rate"]["mean"], "percent", 2),
             fmt(a["nodes"]["mean"], "int"),
             fmt(a["depth"]["mean"], digits=1),
             fmt(a["episode_time"]["mean"], digits=2),
-            fmt(p.get("reward_per_timestep"), digits=2),
+            fmt(p_r, digits=3 if p_r is not None and round(p_r, 2) != p_r else 2),
+            fmt(p_r / p_ex if p_r is not None and p_ex else None, "percent", 2),
             fmt(p.get("nodes"), "int"),
+            fmt(p.get("depth"), "int"),
         ])
     lines.append(markdown_table(headers, table))
+    paper_text = (
+        f"The paper's rows are its {paper.environment} row of Table I (its env, its expert, "
+        "its reward: compare shares of the expert, not reward/ts); it has no VIPER, BC or "
+        "ablation rows (n/a)." if paper is not None else
+        f"The paper's Table I has no row for `{c['env_id']}` (n/a)."
+    )
+    info_text = "".join(
+        f" {k.replace('_', ' ')}: the env's per-episode `{k}` at the episode's end, mean over "
+        "the episodes of a seed, then over seeds." for k in infos)
     lines.append(
         "reward/ts: total reward over total steps of the test episodes of a seed, then the mean "
-        "over seeds. The paper's rows are its obstacle-avoidance Table I (its env, its expert); "
-        "it has no VIPER, BC or ablation rows (n/a)."
+        f"over seeds.{info_text} {paper_text}"
     )
     lines += ["", "## What the numbers show", ""]
     lines += [f"- {t}" for t in findings(data, agg)]
 
     # ---- capacity sweep
     sweep_rows = []
+    viper_depth = (data.get("presets") or {}).get("viper", {}).get("max_depth")
     if any(sweep.values()):
         report.plot_interval_curves(
             sweep_panels(data, sweep, agg), out / "capacity_sweep.png",
@@ -166,7 +211,9 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
             f"method collected at the default capacity ({c['max_leaf_nodes']} leaves) up to its "
             "selected iteration; D' drawn from it exactly as that iteration drew it (the "
             "method's stage weights, sample size, hold-out, weights and seed); CART refit at each "
-            "capacity (VIPER keeps its depth cap of 12); each tree tested on the same held-out "
+            "capacity"
+            + (f" (VIPER keeps its depth cap of {viper_depth})" if viper_depth else "")
+            + "; each tree tested on the same held-out "
             f"episodes. At {c['max_leaf_nodes']} leaves the refit *is* the selected tree "
             "(checked node for node). What it does not measure: how DAgger's data would change "
             "with smaller or larger students, or a different selection among iterations.",
@@ -246,9 +293,11 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
             f"Every point: CART grown to purity (no capacity, no weights: the same fit for every "
             f"method) on n `{final}`-stage rows drawn from the D the method collected, mean over "
             "seeds with the 95% t band (a point needs every seed to have n such rows). Only "
-            f"the `{final}` states each method's rollouts visited differ. The old figure "
-            "compared MSVIPER's trees fit mostly on `empty`/`static` states with SSVIPER's fit on "
-            f"`{final}` states.",
+            f"the `{final}` states each method's rollouts visited differ. Along a run, MSVIPER's "
+            "trees are fit mostly on states of the earlier stages ("
+            + ", ".join(f"`{s}`" for s in data["scenarios"][:-1])
+            + f") and SSVIPER's on `{final}` states, which says more about the states than the "
+            "method.",
             "",
         ]
         ns = sorted({n for m in curves.values() for n in m})
@@ -274,12 +323,14 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
             e = data["per_seed"][s][name]
             seed_rows.append([s, LABELS[name], fmt(e["reward_per_timestep"]),
                               fmt(e["success_rate"], "percent", 2),
+                              *[fmt(e.get(f"mean_{k}"), "percent", 2) for k in infos],
                               fmt(e["collision_rate"], "percent", 2),
                               fmt(e.get("nodes"), "int"), fmt(e.get("depth"), "int"),
                               fmt(e.get("best_index"), "int"),
                               fmt(e.get("total_samples"), "int"),
                               fmt(_distil_seconds(e), digits=0)])
-    lines.append(markdown_table(["seed", "policy", "reward/ts", "success", "collision", "nodes",
+    lines.append(markdown_table(["seed", "policy", "reward/ts", "success",
+                                 *[k.replace("_", " ") for k in infos], "collision", "nodes",
                                  "depth", "selected iteration (from 0)", "samples in D",
                                  "distil time (s)"], seed_rows))
     lines.append("distil time: the sum of the run's iteration times (rollouts, fit, selection "
