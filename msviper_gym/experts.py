@@ -340,6 +340,11 @@ def space_summary(space: Any) -> str:
 
 
 def _as_batch(obs: ArrayLike, observation_space: spaces.Space[Any] | None) -> NDArray[Any]:
+    if isinstance(observation_space, spaces.Dict) and isinstance(obs, dict):
+        # a Dict observation: a batch per key (one observation becomes a batch of one)
+        return {  # type: ignore[return-value]
+            key: _as_batch(obs[key], sub) for key, sub in observation_space.spaces.items()
+        }
     arr = np.asarray(obs)
     shape = getattr(observation_space, "shape", None)
     if shape is not None and arr.shape == tuple(shape):
@@ -475,11 +480,22 @@ class SB3Expert(Expert):
         batch = _as_batch(obs, self.observation_space)
         if self.normalizer is not None:
             batch = self.normalizer(batch)
+        if isinstance(batch, dict):  # a Dict observation (a MultiInputPolicy): rows per key
+            n_rows = int(np.asarray(next(iter(batch.values()))).shape[0]) if batch else 0
+
+            def rows(a: int, b: int) -> Any:
+                return {key: np.asarray(value)[a:b] for key, value in batch.items()}
+        else:
+            n_rows = int(batch.shape[0])
+
+            def rows(a: int, b: int) -> Any:
+                return batch[a:b]
+
         outs = []
         self.policy.set_training_mode(False)
         with torch.no_grad():
-            for start in range(0, batch.shape[0], _BATCH):
-                tensor, _ = self.policy.obs_to_tensor(batch[start : start + _BATCH])
+            for start in range(0, n_rows, _BATCH):
+                tensor, _ = self.policy.obs_to_tensor(rows(start, start + _BATCH))
                 if self._kind == "q":
                     out = self.policy.q_net(tensor)
                 else:
@@ -639,6 +655,12 @@ _SAFE_POLICIES = {
     "A2C": ("stable_baselines3.common.policies", "ActorCriticPolicy"),
     "DQN": ("stable_baselines3.dqn.policies", "DQNPolicy"),
 }
+# ... and for a Dict observation ("MultiInputPolicy"), which SB3 records under these classes.
+_SAFE_MULTI_INPUT = {
+    "PPO": ("stable_baselines3.common.policies", "MultiInputActorCriticPolicy"),
+    "A2C": ("stable_baselines3.common.policies", "MultiInputActorCriticPolicy"),
+    "DQN": ("stable_baselines3.dqn.policies", "MultiInputPolicy"),
+}
 
 
 def _refuse(path: Path, what: str) -> PickleTrustError:
@@ -718,11 +740,65 @@ def _parse_bounds(text: Any, shape: tuple[int, ...]) -> NDArray[np.float64] | No
     return values.reshape(shape) if values.size == int(np.prod(shape)) else None
 
 
+def _wide_box(shape: tuple[int, ...], dtype: np.dtype[Any]) -> spaces.Box:
+    """A Box of ``shape`` with the widest bounds ``dtype`` allows (bounds that were elided)."""
+    if np.issubdtype(dtype, np.floating):
+        return spaces.Box(-np.inf, np.inf, shape=shape, dtype=dtype)
+    info = np.iinfo(dtype)
+    return spaces.Box(info.min, info.max, shape=shape, dtype=dtype)
+
+
+# One entry of a Dict space as SB3 records it (``str`` of the space's dict of subspaces):
+# ``'key': Discrete(3)``, ``'key': Box(<low>, <high>, (2,), float32)``, ``MultiBinary(4)``,
+# ``MultiDiscrete([3 3])``. Bounds are not needed to rebuild the network: they are dropped.
+_DICT_ENTRY = re.compile(
+    r"'(?P<key>[^']+)': (?:Discrete\((?P<n>\d+)(?:, start=(?P<start>-?\d+))?\)"
+    r"|Box\([^()]*\((?P<shape>[\d, ]*)\), (?P<dtype>\w+)\)"
+    r"|MultiBinary\((?P<mb>\d+)\)|MultiDiscrete\(\[(?P<md>[\d ]+)\]\))"
+)
+
+
+def _recorded_dict(path: Path, obs: dict[str, Any]) -> spaces.Dict:
+    """A Dict observation space from its readable description in ``data``: the keys in the
+    recorded order, each a Discrete, Box (widest bounds of its dtype), MultiBinary or
+    MultiDiscrete; anything else (a nested Dict, a Tuple) is refused."""
+    text = str(obs.get("spaces", ""))
+    entries = list(_DICT_ENTRY.finditer(text))
+    rebuilt = "{" + ", ".join(m.group(0) for m in entries) + "}"
+    if not entries or rebuilt != text:
+        raise _refuse(
+            path, f"its Dict observation space {short_repr(text)} is not described readably (a "
+            "Dict of Box, Discrete, MultiBinary, MultiDiscrete); pass the env's observation_space"
+        )
+    parts: list[tuple[str, spaces.Space[Any]]] = []
+    for m in entries:
+        if m.group("n") is not None:
+            start = int(m.group("start") or 0)
+            sub: spaces.Space[Any] = spaces.Discrete(int(m.group("n")), start=start)
+        elif m.group("dtype") is not None:
+            shape = tuple(int(v) for v in m.group("shape").replace(",", " ").split())
+            sub = _wide_box(shape, np.dtype(m.group("dtype")))
+        elif m.group("mb") is not None:
+            sub = spaces.MultiBinary(int(m.group("mb")))
+        else:
+            sub = spaces.MultiDiscrete([int(v) for v in m.group("md").split()])
+        parts.append((m.group("key"), sub))
+    return spaces.Dict(parts)
+
+
 def _recorded_spaces(
     path: Path, data: dict[str, Any]
-) -> tuple[spaces.Box, spaces.Discrete]:
+) -> tuple[spaces.Space[Any], spaces.Discrete]:
     """The observation and action spaces described (readably) in ``data``."""
     obs, act = data.get("observation_space"), data.get("action_space")
+    if isinstance(obs, dict) and "spaces.dict.Dict" in str(obs.get(":type:", "")):
+        if not isinstance(act, dict) or "Discrete" not in str(act.get(":type:", "")):
+            raise _refuse(path, f"its action space is {short_repr(act)}, not Discrete")
+        try:
+            n, start = int(act["n"]), int(act.get("start", 0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise _refuse(path, f"its spaces are not described readably ({exc})") from None
+        return _recorded_dict(path, obs), spaces.Discrete(n, start=start)
     if not isinstance(obs, dict) or "Box" not in str(obs.get(":type:", "")):
         raise _refuse(path, f"its observation space is {short_repr(obs)}, not a Box")
     if not isinstance(act, dict) or "Discrete" not in str(act.get(":type:", "")):
@@ -735,10 +811,7 @@ def _recorded_spaces(
         raise _refuse(path, f"its spaces are not described readably ({exc})") from None
     low, high = _parse_bounds(obs.get("low"), shape), _parse_bounds(obs.get("high"), shape)
     if low is None or high is None:  # the bounds were elided: the widest the dtype allows
-        info = np.finfo(dtype) if np.issubdtype(dtype, np.floating) else np.iinfo(dtype)
-        wide = np.inf if np.issubdtype(dtype, np.floating) else None
-        low = np.full(shape, -wide if wide else info.min)
-        high = np.full(shape, wide if wide else info.max)
+        return _wide_box(shape, dtype), spaces.Discrete(n, start=start)
     box = spaces.Box(low=low.astype(dtype), high=high.astype(dtype), shape=shape, dtype=dtype)
     return box, spaces.Discrete(n, start=start)
 
@@ -756,9 +829,14 @@ def _safe_load_policy(
     from stable_baselines3.common.save_util import load_from_zip_file
 
     module, cls_name = _SAFE_POLICIES[algo]
-    if _recorded_class(data.get("policy_class")) != (module, cls_name):
-        found = ".".join(_recorded_class(data.get("policy_class")))
-        raise _refuse(path, f"its policy class is {found}, not SB3's {cls_name} for {algo}")
+    recorded = _recorded_class(data.get("policy_class"))
+    multi_input = recorded == _SAFE_MULTI_INPUT[algo]
+    if recorded != (module, cls_name) and not multi_input:
+        found = ".".join(recorded)
+        raise _refuse(
+            path, f"its policy class is {found}, not SB3's {cls_name} (or "
+            f"{_SAFE_MULTI_INPUT[algo][1]}) for {algo}"
+        )
     kwargs = _readable_kwargs(path, data.get("policy_kwargs", {}))
     obs_space, act_space = _recorded_spaces(path, data)
     if observation_space is not None:
@@ -786,10 +864,15 @@ def _safe_load_policy(
         ) from None
     if "policy" not in params:
         raise ExpertError(f"{str(path)!r} has no policy weights (policy.pth)")
-    if algo == "DQN":
+    if algo == "DQN" and multi_input:
+        from stable_baselines3.dqn.policies import MultiInputPolicy as policy_cls
+    elif algo == "DQN":
         from stable_baselines3.dqn.policies import DQNPolicy as policy_cls
+    elif multi_input:
+        from stable_baselines3.common.policies import MultiInputActorCriticPolicy as policy_cls
     else:
         from stable_baselines3.common.policies import ActorCriticPolicy as policy_cls
+    if algo != "DQN":
         kwargs = {"use_sde": bool(data.get("use_sde", False)), **kwargs}
     try:
         policy = policy_cls(obs_space, act_space, lambda _: 0.0, **kwargs)
@@ -864,7 +947,9 @@ def load_expert(
         data = _read_data(path)
         if len(candidates) > 1:  # not recognised: the policy class decides, when it is SB3's
             recorded = _recorded_class(data.get("policy_class"))
-            candidates = tuple(a for a in candidates if _SAFE_POLICIES[a] == recorded)[:1]
+            candidates = tuple(
+                a for a in candidates if recorded in (_SAFE_POLICIES[a], _SAFE_MULTI_INPUT[a])
+            )[:1]
             if not candidates:
                 raise _refuse(
                     path, f"its policy class {'.'.join(recorded)} is not one of SB3's PPO, A2C "

@@ -6,7 +6,11 @@ carries a :class:`~msviper_gym.layout.FeatureLayout` (``feature_layout``), so th
 the tree file and the detectors know each feature by name. It accepts a Box of any shape
 (flattened in C order: a ``(5, 5)`` Kinematics table becomes 25 features, row by row) and a
 Dict or Tuple of Boxes, Discretes, MultiBinaries and MultiDiscretes; a space that Gymnasium
-cannot flatten into a Box (a ``Sequence``, a ``Graph``) is refused with one line naming it.
+cannot flatten into a Box (a ``Sequence``, a ``Graph``), or a ``Text`` (Gymnasium flattens it
+into character indices, which a threshold cannot read as numbers), is refused with one line
+naming it and where it sits. A Dict's features are named after its keys when nothing else names
+them: entry ``i`` of key ``k``'s flattened part is ``k[i]`` (a Discrete is one-hot, so
+``mode[2]`` is "mode is 2"; nested keys are joined by dots, ``arm.joint[0]``), in group ``k``.
 
 >>> import gymnasium as gym
 >>> env = FlatObservation(gym.make("CartPole-v1"), feature_names=["x", "v", "theta", "omega"])
@@ -25,9 +29,9 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from msviper_gym.errors import SpaceMismatchError
-from msviper_gym.layout import FeatureLayout, get_feature_layout
+from msviper_gym.layout import Feature, FeatureLayout, get_feature_layout
 
-__all__ = ["FlatObservation", "flat_space", "is_flat_box", "space_name"]
+__all__ = ["FlatObservation", "dict_layout", "flat_space", "is_flat_box", "space_name"]
 
 
 def space_name(space: Any) -> str:
@@ -48,20 +52,75 @@ def is_flat_box(space: Any) -> bool:
     return isinstance(space, spaces.Box) and len(space.shape) == 1
 
 
+_FLAT_PARTS = (spaces.Box, spaces.Discrete, spaces.MultiBinary, spaces.MultiDiscrete)
+
+
+def _unflattenable(space: Any, path: str = "") -> tuple[str, Any] | None:
+    """``(where, subspace)`` of the first part of ``space`` a tree cannot read as numbers."""
+    if isinstance(space, spaces.Dict):
+        for key, sub in space.spaces.items():
+            found = _unflattenable(sub, f"{path}[{key!r}]")
+            if found:
+                return found
+        return None
+    if isinstance(space, spaces.Tuple):
+        for j, sub in enumerate(space.spaces):
+            found = _unflattenable(sub, f"{path}[{j}]")
+            if found:
+                return found
+        return None
+    return None if isinstance(space, _FLAT_PARTS) else (path, space)
+
+
 def flat_space(space: Any) -> spaces.Box:
     """``gymnasium.spaces.flatten_space(space)`` as a float32 Box, or a one-line
-    :class:`~msviper_gym.errors.SpaceMismatchError` naming the part that cannot be flattened."""
+    :class:`~msviper_gym.errors.SpaceMismatchError` naming the part that cannot be flattened
+    (a ``Sequence``, ``Graph`` or ``Text``, at any depth of a Dict or Tuple)."""
     try:
         flat = spaces.flatten_space(space)
     except NotImplementedError:
         flat = None
-    if not isinstance(flat, spaces.Box):
+    bad = _unflattenable(space)
+    if not isinstance(flat, spaces.Box) or bad is not None:
+        where = ""
+        if bad is not None and bad[0]:
+            where = f" (its part {bad[0]} is a {type(bad[1]).__name__})"
         raise SpaceMismatchError(
-            f"the observation space {space_name(space)} cannot be flattened into a Box (a tree "
-            "needs a vector of numbers; Sequence, Graph and spaces holding them have no fixed "
-            "length); expected a Box, or a Dict/Tuple of Box, Discrete, MultiBinary, MultiDiscrete"
+            f"the observation space {space_name(space)}{where} cannot be flattened into a Box of "
+            "numbers (a tree needs a vector of numbers; Sequence, Graph and spaces holding them "
+            "have no fixed length, and Text flattens into character indices); expected a Box, "
+            "or a Dict/Tuple of Box, Discrete, MultiBinary, MultiDiscrete"
         )
     return spaces.Box(flat.low.astype(np.float32), flat.high.astype(np.float32), dtype=np.float32)
+
+
+def dict_layout(space: Any) -> FeatureLayout | None:
+    """The layout of a flattened Dict observation named after its keys (module docstring), or
+    ``None`` when ``space`` is not a Dict.
+
+    >>> space = spaces.Dict({"pos": spaces.Box(-1, 1, (2,)), "mode": spaces.Discrete(2)})
+    >>> dict_layout(space).names
+    ('mode[0]', 'mode[1]', 'pos[0]', 'pos[1]')
+    """
+    if not isinstance(space, spaces.Dict):
+        return None
+    features: list[Feature] = []
+
+    def walk(sub: Any, prefix: str, group: str) -> None:
+        if isinstance(sub, spaces.Dict):
+            for key, inner in sub.spaces.items():
+                walk(inner, f"{prefix}.{key}" if prefix else str(key), group or str(key))
+        elif isinstance(sub, spaces.Tuple):
+            for j, inner in enumerate(sub.spaces):
+                walk(inner, f"{prefix}.{j}", group)
+        else:
+            features.extend(
+                Feature(name=f"{prefix}[{i}]", group=group)
+                for i in range(int(spaces.flatdim(sub)))
+            )
+
+    walk(space, "", "")
+    return FeatureLayout(features)
 
 
 class FlatObservation(gym.ObservationWrapper):
@@ -76,8 +135,9 @@ class FlatObservation(gym.ObservationWrapper):
     feature_names:
         Instead of ``layout``: one name per entry (group ``"obs"``).
 
-    Without either, the inner env's own ``feature_layout`` is kept when it still fits, else
-    ``feature_layout`` is ``None`` (a tree then names the features ``x[0]``, ``x[1]``, ...).
+    Without either, the inner env's own ``feature_layout`` is kept when it still fits, else a
+    Dict observation is named after its keys (:func:`dict_layout`), else ``feature_layout`` is
+    ``None`` (a tree then names the features ``x[0]``, ``x[1]``, ...).
     The original space is ``original_observation_space``.
     """
 
@@ -99,6 +159,8 @@ class FlatObservation(gym.ObservationWrapper):
         if layout is None:
             inner = get_feature_layout(env)
             layout = inner if inner is not None and len(inner) == n else None
+        if layout is None:
+            layout = dict_layout(env.observation_space)
         if layout is not None and len(layout) != n:
             raise SpaceMismatchError(
                 f"the feature layout names {len(layout)} features, but the flattened observation "

@@ -114,7 +114,8 @@ def test_a_flattenable_dict_observation_is_distilled_on_flat_vectors() -> None:
         lambda obs: (np.asarray(obs)[:, 3] > 0).astype(np.int64), env_id="AnyEnvTest/Dict-v0"
     )
     assert d.tree_.n_features == 2 + 3
-    assert list(d.tree_.feature_names) == [f"x[{i}]" for i in range(5)]
+    # named after the Dict's keys: entry i of a key's flattened part is key[i]
+    assert list(d.tree_.feature_names) == ["mode[0]", "mode[1]", "mode[2]", "pos[0]", "pos[1]"]
     assert d.history_[0]["mean_reward"] == 20.0
 
 
