@@ -278,6 +278,14 @@ def test_the_analysis_linked_is_the_one_of_the_same_env(tmp_path) -> None:
     assert "[`ANALYSIS.md`](ANALYSIS.md)" in (parent / "findfollow" / "README.md").read_text()
     write_report(synthetic_data(), parent / "standard")  # a variant of the parent's table
     assert "[`../ANALYSIS.md`](../ANALYSIS.md)" in (parent / "standard" / "README.md").read_text()
+    # the parent's report links the reports in its subfolders
+    for sub in ("findfollow", "standard"):
+        (parent / sub / "results.json").write_text(json.dumps(
+            synthetic_data(env_id=f"MSViper/{sub}-v0")))
+    write_report(synthetic_data(), parent)
+    assert ("Other Table I reports in this folder: [`findfollow/`](findfollow/README.md) "
+            "(`MSViper/findfollow-v0`, expert `expert.zip`); [`standard/`](standard/README.md)"
+            in (parent / "README.md").read_text())
 
 
 def test_the_sweep_figure_data_are_the_sweep_means_and_bands() -> None:

@@ -72,6 +72,21 @@ def _analysis_link(out: Path, env_id: str) -> str | None:
     return None
 
 
+def _sub_reports(out: Path) -> list[str]:
+    """Links to the Table I reports in the subfolders of ``out`` (other envs or experts)."""
+    links = []
+    for sub in sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else ():
+        if not ((sub / "README.md").is_file() and (sub / "results.json").is_file()):
+            continue
+        try:
+            data = json.loads((sub / "results.json").read_text())
+            what = f" (`{data['config']['env_id']}`, expert `{data['expert']['path']}`)"
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        links.append(f"[`{sub.name}/`]({sub.name}/README.md){what}")
+    return links
+
+
 def _preset_value(data: Mapping[str, Any], key: str, methods: list[str]) -> Any:
     """The value of a preset setting the methods share (``None`` when they differ or the data
     has no presets)."""
@@ -119,6 +134,9 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
     rel = _analysis_link(out, c["env_id"])
     if rel is not None:
         lines += [f"What the numbers mean against the paper's: [`{rel}`]({rel}).", ""]
+    subs = _sub_reports(out)
+    if subs:
+        lines += ["Other Table I reports in this folder: " + "; ".join(subs) + ".", ""]
     paper = paper_row(c["env_id"])
     rows = paper.rows if paper is not None else {}
     infos = episode_info_measures(data)
