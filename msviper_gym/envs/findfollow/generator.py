@@ -29,6 +29,12 @@ so a seed fixes the warehouse. One attempt builds, in order:
 An attempt that fails (a route with no clear legs, a disconnected grid) is redrawn from the
 same generator; after ``warehouse.tries`` attempts :class:`GenerationError` is raised, never a
 hang.
+
+Steps 1-6 run as one numba kernel (:func:`_attempt`) that draws from the generator itself
+(numba's ``Generator`` methods reproduce NumPy's draws bit for bit, and :func:`py_hypot` is
+CPython's ``math.hypot``), so a seed gives the same warehouse as the pure-Python generator
+this replaced; the flood fill (:func:`reachable_cells`) and the :class:`WarehouseLayout` are
+done by the caller.
 """
 
 from __future__ import annotations
@@ -331,7 +337,529 @@ def reachable_cells(segs: NDArray[np.float64], n: int, width: float, height: flo
 
 
 # ---------------------------------------------------------------------------------------------
-# The attempt.
+# The attempt: one numba kernel that draws from the env's generator (numba's Generator support
+# reproduces NumPy's draws bit for bit), then the connectivity check and the layout in Python.
+
+# float parameters of an attempt
+(P_W, P_H, P_JITTER, P_T, P_DW_LO, P_DW_HI, P_DOOR_MARGIN, P_EXTRA, P_SHELF_ROOMS, P_SD_LO,
+ P_SD_HI, P_AW_LO, P_AW_HI, P_SHELF_MARGIN, P_BS_LO, P_BS_HI, P_KEEPOUT, P_CLEARANCE, P_TR_LO,
+ P_TR_HI, P_TS_LO, P_TS_HI, P_DOOR_OFFSET, P_START_KEEPOUT, P_GAP_LO, P_GAP_HI, P_BAND_LO,
+ P_BAND_HI, P_EXIT_DEPTH, P_ROBOT_R, N_P) = range(31)
+# integer parameters
+(Q_ROWS, Q_COLS, Q_BOX_LO, Q_BOX_HI, Q_ROOMS_LO, Q_ROOMS_HI, Q_WORK_LO, Q_WORK_HI, Q_FOLLOW,
+ N_Q) = range(10)
+_DBL_MIN = 2.2250738585072014e-308
+
+
+@njit(cache=True, inline="always")
+def _split(x: float) -> tuple[float, float]:
+    t = x * 134217729.0  # Veltkamp's constant, 2**27 + 1
+    hi = t - (t - x)
+    return hi, x - hi
+
+
+@njit(cache=True, inline="always")
+def _mul(x: float, y: float) -> tuple[float, float]:
+    xh, xl = _split(x)
+    yh, yl = _split(y)
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@njit(cache=True)
+def py_hypot(a: float, b: float) -> float:
+    """``math.hypot(a, b)`` exactly as CPython computes it (its ``vector_norm``: lossless
+    scaling, squaring and summing, then one correction step), which differs from the C
+    library's ``hypot`` in the last bit for about 0.6% of inputs; the warehouse generator
+    ran in Python, so its compiled form uses this to draw the same warehouses."""
+    a = abs(a)
+    b = abs(b)
+    if math.isinf(a) or math.isinf(b):
+        return math.inf
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    mx = a if a > b else b
+    if mx == 0.0:
+        return mx
+    post = 1.0
+    e = math.frexp(mx)[1]
+    if e < -1023:  # subnormal: make it normal first
+        a /= _DBL_MIN
+        b /= _DBL_MIN
+        post = _DBL_MIN
+        e = math.frexp(mx / _DBL_MIN)[1]
+    scale = math.ldexp(1.0, -e)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    for x in (a, b):
+        x *= scale
+        hi, lo = _mul(x, x)
+        s = csum + hi
+        frac2 += hi - (s - csum)
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _mul(-h, h)
+    s = csum + hi
+    frac2 += hi - (s - csum)
+    csum = s
+    frac1 += lo
+    x = csum - 1.0 + (frac1 + frac2)
+    h += x / (2.0 * h)
+    return post * (h / scale)
+
+
+@njit(cache=True)
+def _reserve(segs: NDArray[np.float64], n: int, m: int) -> NDArray[np.float64]:
+    """``segs`` with room for ``m`` more rows after the first ``n`` (grown by a copy)."""
+    if n + m <= segs.shape[0]:
+        return segs
+    grown = np.zeros((segs.shape[0] + n + m, 6))
+    grown[: segs.shape[0]] = segs
+    return grown
+
+
+@njit(cache=True)
+def _door_point(doors: NDArray[np.float64], door_rooms: NDArray[np.int64], door: int, room: int,
+                off: float) -> tuple[float, float]:
+    """The route point ``off`` from ``door`` on the side of ``room``."""
+    sign = -1.0 if door_rooms[door, 0] == room else 1.0
+    return doors[door, 0] + sign * off * doors[door, 3], doors[door, 1] + sign * off * doors[door, 4]
+
+
+@njit(cache=True)
+def _room_point(rng: np.random.Generator, rooms: NDArray[np.float64], room: int, rad: float,
+                half_t: float, ends: NDArray[np.float64], segs: NDArray[np.float64],
+                n: int) -> tuple[bool, float, float]:
+    """A waypoint of ``room`` clear of the segments whose legs to ``ends`` are clear."""
+    x0, y0, x1, y1 = rooms[room, 0], rooms[room, 1], rooms[room, 2], rooms[room, 3]
+    m = half_t + rad + 0.3
+    u = rng.random((_POINT_TRIES, 2))
+    xa, ya, xb, yb = x0 + m, y0 + m, x1 - m, y1 - m
+    k = _free_point(u, xa, ya, xb, yb, rad, ends, segs, n)
+    if k < 0:
+        return False, 0.0, 0.0
+    return True, xa + u[k, 0] * (xb - xa), ya + u[k, 1] * (yb - ya)
+
+
+@njit(cache=True)
+def _route(rng: np.random.Generator, avoid: int, rad: float, rooms: NDArray[np.float64],
+           doors: NDArray[np.float64], door_rooms: NDArray[np.int64], adj: NDArray[np.int64],
+           n_adj: NDArray[np.int64], p: NDArray[np.float64], q: NDArray[np.int64],
+           segs: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """A looping route through ``target.rooms`` rooms (not starting in ``avoid``), door to
+    door and back; ``(0, 2)`` when none of ``_ROUTE_TRIES`` tries has clear legs."""
+    n_rooms = rooms.shape[0]
+    half_t = p[P_T] / 2.0
+    off = p[P_DOOR_OFFSET]
+    kmax = q[Q_ROOMS_HI]
+    seq = np.zeros(max(kmax, 1), dtype=np.int64)
+    via = np.zeros(max(kmax, 1), dtype=np.int64)
+    choices = np.zeros(n_rooms, dtype=np.int64)
+    options = np.zeros((adj.shape[1], 2), dtype=np.int64)
+    points = np.zeros((3 * max(kmax, 1) + 1, 2))
+    ends = np.zeros((2, 2))
+    for _ in range(_ROUTE_TRIES):
+        k = rng.integers(q[Q_ROOMS_LO], q[Q_ROOMS_HI] + 1)
+        nc = 0
+        for r in range(n_rooms):
+            if r != avoid:
+                choices[nc] = r
+                nc += 1
+        if nc == 0:
+            for r in range(n_rooms):
+                choices[r] = r
+            nc = n_rooms
+        seq[0] = choices[rng.integers(0, nc)]
+        ns = 1
+        for _j in range(k - 1):
+            room = seq[ns - 1]
+            no = 0
+            for o in range(n_adj[room]):
+                options[no, 0] = adj[room, o, 0]
+                options[no, 1] = adj[room, o, 1]
+                no += 1
+            if ns > 1 and no > 1:
+                kept = 0
+                for o in range(no):
+                    if options[o, 1] != seq[ns - 2]:
+                        options[kept, 0] = options[o, 0]
+                        options[kept, 1] = options[o, 1]
+                        kept += 1
+                no = kept
+            if no <= 0:
+                raise ValueError("high <= 0")  # what the Python generator's draw raised
+            pick = rng.integers(0, no)
+            via[ns - 1] = options[pick, 0]
+            seq[ns] = options[pick, 1]
+            ns += 1
+        npts = 0
+        ok = True
+        for i in range(ns):
+            room = seq[i]
+            ne = 0
+            if i > 0:
+                ends[ne, 0], ends[ne, 1] = _door_point(doors, door_rooms, via[i - 1], room, off)
+                ne += 1
+            if i + 1 < ns:
+                ends[ne, 0], ends[ne, 1] = _door_point(doors, door_rooms, via[i], room, off)
+                ne += 1
+            if ns == 1:
+                found, fx, fy = _room_point(rng, rooms, room, rad, half_t, ends[:0], segs, n)
+                if not found:
+                    ok = False
+                    break
+                ends[0, 0] = fx
+                ends[0, 1] = fy
+                ne = 1
+                points[npts, 0] = fx
+                points[npts, 1] = fy
+                npts += 1
+            found, x, y = _room_point(rng, rooms, room, rad, half_t, ends[:ne], segs, n)
+            if not found:
+                ok = False
+                break
+            if i > 0:
+                points[npts, 0] = ends[0, 0]
+                points[npts, 1] = ends[0, 1]
+                npts += 1
+            points[npts, 0] = x
+            points[npts, 1] = y
+            npts += 1
+            if i + 1 < ns:
+                points[npts, 0] = ends[ne - 1, 0]
+                points[npts, 1] = ends[ne - 1, 1]
+                npts += 1
+        if not ok:
+            continue
+        # the loop: forward, then back the same way (without repeating the two ends)
+        m = npts + max(0, npts - 2) if ns > 1 else npts
+        route = np.zeros((m, 2))
+        route[:npts] = points[:npts]
+        if ns > 1:
+            for j in range(npts - 2):
+                route[npts + j] = points[npts - 2 - j]
+        if _route_clear(route, rad, segs, n):
+            return route
+    return np.zeros((0, 2))
+
+
+@njit(cache=True)
+def _behind(rng: np.random.Generator, route: NDArray[np.float64], p: NDArray[np.float64],
+            segs: NDArray[np.float64], n: int) -> tuple[bool, float, float, int, float, float, float]:
+    """The follow stage's start: the person on a leg, the robot ``start_gap`` behind."""
+    r = p[P_ROBOT_R]
+    m = route.shape[0]
+    for _ in range(20):
+        leg = rng.integers(0, m)
+        nxt = (leg + 1) % m
+        f = rng.random()
+        px = route[leg, 0] + f * (route[nxt, 0] - route[leg, 0])
+        py = route[leg, 1] + f * (route[nxt, 1] - route[leg, 1])
+        gap = rng.uniform(p[P_GAP_LO], p[P_GAP_HI])
+        # walk back along the route from the person
+        x, y, j, left = px, py, leg, gap
+        while left > 1e-9:
+            bx, by = route[j, 0], route[j, 1]
+            d = py_hypot(x - bx, y - by)
+            if d >= left:
+                x += (bx - x) * left / d
+                y += (by - y) * left / d
+                left = 0.0
+            else:
+                x, y, left = bx, by, left - d
+                j = (j - 1) % m
+        if _near(x, y, r + 0.1, segs, n):
+            continue
+        # straight-line distance in the band, and behind the walking direction (a route
+        # walks back the way it came, so walking back from the person can overtake them)
+        ux = route[nxt, 0] - route[leg, 0]
+        uy = route[nxt, 1] - route[leg, 1]
+        dist = py_hypot(px - x, py - y)
+        if (not p[P_BAND_LO] <= dist <= p[P_BAND_HI]
+                or (px - x) * ux + (py - y) * uy < 0.5 * dist * py_hypot(ux, uy)):
+            continue
+        if not _leg_clear(x, y, px, py, 0.0, segs, n):
+            continue
+        return True, px, py, nxt, x, y, math.atan2(py - y, px - x)
+    return False, 0.0, 0.0, 0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _attempt(rng: np.random.Generator, p: NDArray[np.float64], q: NDArray[np.int64],
+             outer: NDArray[np.float64]) -> tuple:
+    """One try at a warehouse (steps 1-6 of the module docstring; the flood fill is left to
+    the caller). Returns ``(ok, segs, n_segs, n_walls, n_shelves, rooms, doors, door_rooms,
+    start_room, people, routes, n_route, robot, exit_goal, targets)``; ``people`` rows are
+    ``(x, y, radius, speed, next waypoint)``."""
+    rows = q[Q_ROWS]
+    cols = q[Q_COLS]
+    n_rooms = rows * cols
+    width = p[P_W]
+    height = p[P_H]
+    t = p[P_T]
+    follow = q[Q_FOLLOW] == 1
+    r = p[P_ROBOT_R]
+
+    # 1. rooms: the splits of the grid, jittered
+    xs = np.zeros(cols + 1)
+    side = width / cols
+    for j in range(1, cols):
+        xs[j] = j * side + rng.uniform(-1.0, 1.0) * p[P_JITTER] * side / 2.0
+    xs[cols] = width
+    ys = np.zeros(rows + 1)
+    side = height / rows
+    for j in range(1, rows):
+        ys[j] = j * side + rng.uniform(-1.0, 1.0) * p[P_JITTER] * side / 2.0
+    ys[rows] = height
+    rooms = np.zeros((n_rooms, 4))
+    for i in range(rows):
+        for j in range(cols):
+            k = i * cols + j
+            rooms[k, 0] = xs[j]
+            rooms[k, 1] = ys[i]
+            rooms[k, 2] = xs[j + 1]
+            rooms[k, 3] = ys[i + 1]
+    # 2. doors: a random spanning tree of the shared walls plus extra doors
+    n_edges = rows * (cols - 1) + cols * (rows - 1)
+    e_int = np.zeros((n_edges, 3), dtype=np.int64)  # room a, room b, vertical
+    e_f = np.zeros((n_edges, 3))  # wall coordinate, lo, hi
+    ne = 0
+    for i in range(rows):
+        for j in range(cols):
+            k = i * cols + j
+            if j + 1 < cols:
+                e_int[ne, 0], e_int[ne, 1], e_int[ne, 2] = k, k + 1, 1
+                e_f[ne, 0], e_f[ne, 1], e_f[ne, 2] = xs[j + 1], ys[i], ys[i + 1]
+                ne += 1
+            if i + 1 < rows:
+                e_int[ne, 0], e_int[ne, 1], e_int[ne, 2] = k, k + cols, 0
+                e_f[ne, 0], e_f[ne, 1], e_f[ne, 2] = ys[i + 1], xs[j], xs[j + 1]
+                ne += 1
+    parent = np.arange(n_rooms)
+    segs = np.zeros((256, 6))
+    segs[: outer.shape[0]] = outer
+    ns = outer.shape[0]
+    doors = np.zeros((n_edges, 5))
+    door_rooms = np.zeros((n_edges, 2), dtype=np.int64)
+    nd = 0
+    for e in rng.permutation(n_edges):
+        a, b, vertical = e_int[e, 0], e_int[e, 1], e_int[e, 2] == 1
+        at, lo, hi = e_f[e, 0], e_f[e, 1], e_f[e, 2]
+        ra = a
+        while parent[ra] != ra:
+            parent[ra] = parent[parent[ra]]
+            ra = parent[ra]
+        rb = b
+        while parent[rb] != rb:
+            parent[rb] = parent[parent[rb]]
+            rb = parent[rb]
+        tree = ra != rb
+        if tree:
+            parent[ra] = rb
+        segs = _reserve(segs, ns, 2)
+        if tree or rng.random() < p[P_EXTRA]:
+            dw = rng.uniform(p[P_DW_LO], p[P_DW_HI])
+            m = p[P_DOOR_MARGIN] + t / 2.0 + dw / 2.0
+            c = rng.uniform(lo + m, hi - m)
+            if vertical:
+                doors[nd, 0], doors[nd, 1], doors[nd, 3], doors[nd, 4] = at, c, 1.0, 0.0
+            else:
+                doors[nd, 0], doors[nd, 1], doors[nd, 3], doors[nd, 4] = c, at, 0.0, 1.0
+            doors[nd, 2] = dw
+            door_rooms[nd, 0] = a
+            door_rooms[nd, 1] = b
+            nd += 1
+            pieces = ((lo, c - dw / 2.0), (c + dw / 2.0, hi))
+            n_pieces = 2
+        else:
+            pieces = ((lo, hi), (0.0, 0.0))
+            n_pieces = 1
+        for k in range(n_pieces):  # two-sided segments: thin walls, seen from both rooms
+            p0, p1 = pieces[k]
+            if vertical:
+                segs[ns, 0], segs[ns, 1], segs[ns, 2], segs[ns, 3] = at, p0, at, p1
+            else:
+                segs[ns, 0], segs[ns, 1], segs[ns, 2], segs[ns, 3] = p0, at, p1, at
+            segs[ns, 4] = 0.0
+            segs[ns, 5] = 0.0
+            ns += 1
+    doors = doors[:nd].copy()
+    door_rooms = door_rooms[:nd].copy()
+    adj = np.zeros((n_rooms, max(nd, 1), 2), dtype=np.int64)  # (door, other room) per room
+    n_adj = np.zeros(n_rooms, dtype=np.int64)
+    for k in range(nd):
+        a, b = door_rooms[k, 0], door_rooms[k, 1]
+        adj[a, n_adj[a], 0], adj[a, n_adj[a], 1] = k, b
+        n_adj[a] += 1
+        adj[b, n_adj[b], 0], adj[b, n_adj[b], 1] = k, a
+        n_adj[b] += 1
+    n_walls = ns
+
+    start_room = rng.integers(0, n_rooms)
+    # 3. shelves
+    half_t = t / 2.0
+    n_shelves = 0
+    no_shelves = -1 if follow else start_room
+    for k in range(n_rooms):
+        if k == no_shelves or rng.random() >= p[P_SHELF_ROOMS]:
+            continue
+        x0, y0, x1, y1 = rooms[k, 0], rooms[k, 1], rooms[k, 2], rooms[k, 3]
+        depth = rng.uniform(p[P_SD_LO], p[P_SD_HI])
+        aisle = rng.uniform(p[P_AW_LO], p[P_AW_HI])
+        along_x = (x1 - x0) >= (y1 - y0)
+        inset = half_t + p[P_SHELF_MARGIN]
+        length = (x1 - x0 if along_x else y1 - y0) - 2.0 * inset
+        across = (y1 - y0 if along_x else x1 - x0) - 2.0 * inset
+        count = math.floor((across + aisle) / (depth + aisle))
+        if count < 1 or length < 1.0:
+            continue
+        first = (across - (count * depth + (count - 1) * aisle)) / 2.0 + inset + depth / 2.0
+        segs = _reserve(segs, ns, 4 * count)
+        for i in range(count):
+            off = first + i * (depth + aisle)
+            if along_x:
+                ns = add_box(segs, ns, (x0 + x1) / 2.0, y0 + off, length, depth, 0.0)
+            else:
+                ns = add_box(segs, ns, x0 + off, (y0 + y1) / 2.0, depth, length, 0.0)
+            n_shelves += 1
+
+    # 4-5. the person, the robot, the route
+    fail = (False, segs, ns, n_walls, n_shelves, rooms, doors, door_rooms, start_room,
+            np.zeros((0, 5)), np.zeros((0, 0, 2)), np.zeros(0, dtype=np.int64), np.zeros(3),
+            np.zeros(2), np.zeros((0, 2)))
+    prad = rng.uniform(p[P_TR_LO], p[P_TR_HI])
+    pspeed = rng.uniform(p[P_TS_LO], p[P_TS_HI])
+    robot = np.zeros(3)
+    if not follow:
+        x0, y0, x1, y1 = rooms[start_room, 0], rooms[start_room, 1], rooms[start_room, 2], rooms[start_room, 3]
+        m = t / 2.0 + r + p[P_CLEARANCE]
+        robot[0] = rng.uniform(x0 + m, x1 - m)
+        robot[1] = rng.uniform(y0 + m, y1 - m)
+        robot[2] = rng.uniform(-math.pi, math.pi)
+    avoid = -1 if follow else start_room
+    route = _route(rng, avoid, prad, rooms, doors, door_rooms, adj, n_adj, p, q, segs, ns)
+    if route.shape[0] == 0:
+        return fail
+    if follow:
+        found, px, py, target_wp, rx, ry, heading = _behind(rng, route, p, segs, ns)
+        if not found:
+            return fail
+        robot[0], robot[1], robot[2] = rx, ry, heading
+        start_room = 0
+        for k in range(n_rooms):
+            if rooms[k, 0] <= rx <= rooms[k, 2] and rooms[k, 1] <= ry <= rooms[k, 3]:
+                start_room = k
+                break
+    else:
+        px, py = route[0, 0], route[0, 1]
+        target_wp = 1 % route.shape[0]
+    max_people = 1 + max(q[Q_WORK_HI], 0)
+    people = np.zeros((max_people, 5))
+    routes = np.zeros((max_people, route.shape[0], 2))
+    n_route = np.zeros(max_people, dtype=np.int64)
+    people[0, 0], people[0, 1], people[0, 2], people[0, 3], people[0, 4] = px, py, prad, pspeed, target_wp
+    routes[0, : route.shape[0]] = route
+    n_route[0] = route.shape[0]
+    n_people = 1
+    n_workers = rng.integers(q[Q_WORK_LO], q[Q_WORK_HI] + 1)
+    for _ in range(n_workers):
+        wrad = rng.uniform(p[P_TR_LO], p[P_TR_HI])
+        wspeed = rng.uniform(p[P_TS_LO], p[P_TS_HI])
+        wroute = _route(rng, avoid, wrad, rooms, doors, door_rooms, adj, n_adj, p, q, segs, ns)
+        m = wroute.shape[0]
+        if m == 0:
+            continue
+        leg = rng.integers(0, m)
+        nxt = (leg + 1) % m
+        f = rng.random()
+        wx = wroute[leg, 0] + f * (wroute[nxt, 0] - wroute[leg, 0])
+        wy = wroute[leg, 1] + f * (wroute[nxt, 1] - wroute[leg, 1])
+        if py_hypot(wx - robot[0], wy - robot[1]) < r + wrad + p[P_START_KEEPOUT]:
+            continue
+        clash = False
+        for i in range(n_people):
+            if py_hypot(wx - people[i, 0], wy - people[i, 1]) < wrad + people[i, 2] + 0.1:
+                clash = True
+                break
+        if clash:
+            continue
+        if m > routes.shape[1]:
+            grown = np.zeros((max_people, m, 2))
+            grown[:, : routes.shape[1]] = routes
+            routes = grown
+        people[n_people, 0], people[n_people, 1], people[n_people, 2] = wx, wy, wrad
+        people[n_people, 3], people[n_people, 4] = wspeed, nxt
+        routes[n_people, :m] = wroute
+        n_route[n_people] = m
+        n_people += 1
+    # every route leg, person first
+    n_legs = 0
+    for i in range(n_people):
+        n_legs += n_route[i]
+    legs = np.zeros((n_legs, 4))
+    k = 0
+    route_r = people[0, 2]
+    for i in range(n_people):
+        m = n_route[i]
+        for j in range(m):
+            nj = (j + 1) % m
+            legs[k, 0], legs[k, 1] = routes[i, j, 0], routes[i, j, 1]
+            legs[k, 2], legs[k, 3] = routes[i, nj, 0], routes[i, nj, 1]
+            k += 1
+        route_r = max(route_r, people[i, 2])
+
+    # 6. boxes
+    counts = rng.integers(q[Q_BOX_LO], q[Q_BOX_HI] + 1, size=n_rooms)
+    u = rng.random((n_rooms, max(1, q[Q_BOX_HI]), _BOX_TRIES, 5))
+    cfg = np.array([t / 2.0, p[P_BS_LO], p[P_BS_HI], p[P_KEEPOUT], route_r + 0.15, robot[0],
+                    robot[1], r + p[P_CLEARANCE]])
+    segs = _reserve(segs, ns, 4 * counts.sum())
+    ns = _place_boxes(u, counts, rooms, cfg, doors, legs, segs, ns, n_walls)
+
+    # the exit goal: beyond the start room's door nearest the robot
+    best = -1
+    best_d = 0.0
+    for k in range(nd):
+        if door_rooms[k, 0] == start_room or door_rooms[k, 1] == start_room:
+            d = py_hypot(doors[k, 0] - robot[0], doors[k, 1] - robot[1])
+            if best < 0 or d < best_d:
+                best = k
+                best_d = d
+    if best < 0:
+        raise ValueError("min() arg is an empty sequence")  # what the Python generator raised
+    sign = 1.0 if door_rooms[best, 0] == start_room else -1.0
+    depth = p[P_EXIT_DEPTH] + 0.1
+    exit_goal = np.array([doors[best, 0] + sign * depth * doors[best, 3],
+                          doors[best, 1] + sign * depth * doors[best, 4]])
+    targets = np.zeros((nd + route.shape[0] + 1, 2))
+    targets[:nd] = doors[:, :2]
+    targets[nd : nd + route.shape[0]] = route
+    targets[-1, 0] = px
+    targets[-1, 1] = py
+    # each person's initial velocity: their speed toward their next waypoint
+    return (True, segs, ns, n_walls, n_shelves, rooms, doors, door_rooms, start_room,
+            people[:n_people].copy(), routes[:n_people].copy(), n_route[:n_people].copy(),
+            robot, exit_goal, targets)
+
+
+@njit(cache=True)
+def _velocities(people: NDArray[np.float64], routes: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each person's start velocity: their speed toward their next waypoint."""
+    vel = np.zeros((people.shape[0], 2))
+    for i in range(people.shape[0]):
+        nxt = int(people[i, 4])
+        dx = routes[i, nxt, 0] - people[i, 0]
+        dy = routes[i, nxt, 1] - people[i, 1]
+        d = py_hypot(dx, dy)
+        if d == 0.0:
+            d = 1.0
+        vel[i, 0] = people[i, 3] * dx / d
+        vel[i, 1] = people[i, 3] * dy / d
+    return vel
 
 
 @lru_cache(maxsize=8)
@@ -342,371 +870,78 @@ def _outer_walls(width: float, height: float) -> NDArray[np.float64]:
     return walls
 
 
-class _Segments:
-    """A growing segment table (rows ``ax, ay, bx, by, nx, ny``)."""
+@lru_cache(maxsize=64)
+def _parameters(scenario: Scenario, robot_radius: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The attempt kernel's float and integer parameters of ``scenario`` (built once)."""
+    w, t, f = scenario.warehouse, scenario.target, scenario.following
+    p = np.zeros(N_P)
+    p[P_W], p[P_H] = w.size
+    p[P_JITTER], p[P_T] = w.split_jitter, w.wall_thickness
+    p[P_DW_LO], p[P_DW_HI] = w.door_width
+    p[P_DOOR_MARGIN], p[P_EXTRA], p[P_SHELF_ROOMS] = w.door_margin, w.extra_doors, w.shelf_rooms
+    p[P_SD_LO], p[P_SD_HI] = w.shelf_depth
+    p[P_AW_LO], p[P_AW_HI] = w.aisle_width
+    p[P_SHELF_MARGIN] = w.shelf_margin
+    p[P_BS_LO], p[P_BS_HI] = w.box_size
+    p[P_KEEPOUT], p[P_CLEARANCE] = w.door_keepout, w.clearance
+    p[P_TR_LO], p[P_TR_HI] = t.radius
+    p[P_TS_LO], p[P_TS_HI] = t.speed
+    p[P_DOOR_OFFSET], p[P_START_KEEPOUT] = t.door_offset, t.start_keepout
+    p[P_GAP_LO], p[P_GAP_HI] = f.start_gap
+    p[P_BAND_LO], p[P_BAND_HI] = f.band
+    p[P_EXIT_DEPTH], p[P_ROBOT_R] = f.exit_depth, robot_radius
+    q = np.zeros(N_Q, dtype=np.int64)
+    q[Q_ROWS], q[Q_COLS] = w.grid
+    q[Q_BOX_LO], q[Q_BOX_HI] = w.boxes
+    q[Q_ROOMS_LO], q[Q_ROOMS_HI] = t.rooms
+    q[Q_WORK_LO], q[Q_WORK_HI] = scenario.workers
+    q[Q_FOLLOW] = 1 if scenario.stage == "follow" else 0
+    p.flags.writeable = False
+    q.flags.writeable = False
+    return p, q
 
-    def __init__(self, capacity: int) -> None:
-        self.rows = np.zeros((capacity, 6))
-        self.n = 0
 
-    def add(self, rows: NDArray[np.float64]) -> None:
-        m = rows.shape[0]
-        self.reserve(m)
-        self.rows[self.n : self.n + m] = rows
-        self.n += m
-
-    def reserve(self, m: int) -> None:
-        if self.n + m > self.rows.shape[0]:
-            self.rows = np.concatenate([self.rows, np.zeros((self.n + m, 6))])
-
-    def box(self, cx: float, cy: float, w: float, h: float, angle: float = 0.0) -> None:
-        """Append the 4 one-sided faces of a box (the indoor generator's kernel)."""
-        self.reserve(4)
-        self.n = add_box(self.rows, self.n, cx, cy, w, h, angle)
-
-
-class _Attempt:
-    """One try at a warehouse (see the module docstring); ``build`` returns None on failure."""
-
-    def __init__(self, scenario: Scenario, robot: RobotConfig, rng: np.random.Generator) -> None:
-        self.s = scenario
-        self.w = scenario.warehouse
-        self.robot = robot
-        self.rng = rng
-        self.segs = _Segments(256)
-
-    # -- rooms, doors, walls -----------------------------------------------------------------
-    def _splits(self, total: float, count: int) -> NDArray[np.float64]:
-        side = total / count
-        cuts = [0.0]
-        for j in range(1, count):
-            cuts.append(j * side + self.rng.uniform(-1.0, 1.0) * self.w.split_jitter * side / 2.0)
-        cuts.append(total)
-        return np.array(cuts)
-
-    def _rooms_and_doors(self) -> None:
-        w = self.w
-        rng = self.rng
-        width, height = w.size
-        rows, cols = w.grid
-        xs = self._splits(width, cols)
-        ys = self._splits(height, rows)
-        self.rooms = np.array(
-            [[xs[j], ys[i], xs[j + 1], ys[i + 1]] for i in range(rows) for j in range(cols)]
-        )
-        edges = []  # (room a, room b, vertical wall?, wall coordinate, lo, hi)
-        for i in range(rows):
-            for j in range(cols):
-                r = i * cols + j
-                if j + 1 < cols:
-                    edges.append((r, r + 1, True, xs[j + 1], ys[i], ys[i + 1]))
-                if i + 1 < rows:
-                    edges.append((r, r + cols, False, ys[i + 1], xs[j], xs[j + 1]))
-        parent = list(range(rows * cols))
-
-        def find(a: int) -> int:
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            return a
-
-        self.segs.add(_outer_walls(width, height))
-        t = w.wall_thickness
-        doors, door_rooms = [], []
-        for k in rng.permutation(len(edges)):
-            a, b, vertical, at, lo, hi = edges[int(k)]
-            ra, rb = find(a), find(b)
-            tree = ra != rb
-            if tree:
-                parent[ra] = rb
-            has_door = tree or rng.random() < w.extra_doors
-            pieces = [(lo, hi)]
-            if has_door:
-                dw = rng.uniform(*w.door_width)
-                m = w.door_margin + t / 2.0 + dw / 2.0
-                c = rng.uniform(lo + m, hi - m)
-                pieces = [(lo, c - dw / 2.0), (c + dw / 2.0, hi)]
-                cx, cy = (at, c) if vertical else (c, at)
-                normal = (1.0, 0.0) if vertical else (0.0, 1.0)
-                doors.append([cx, cy, dw, *normal])
-                door_rooms.append([a, b])
-            for p0, p1 in pieces:  # two-sided segments: thin walls, seen from both rooms
-                self.segs.add(np.array([[at, p0, at, p1, 0.0, 0.0] if vertical
-                                        else [p0, at, p1, at, 0.0, 0.0]]))
-        self.doors = np.array(doors, dtype=np.float64).reshape(-1, 5)
-        self.door_rooms = np.array(door_rooms, dtype=np.int64).reshape(-1, 2)
-        self.adjacent: list[list[tuple[int, int]]] = [[] for _ in range(rows * cols)]
-        for k, (a, b) in enumerate(door_rooms):
-            self.adjacent[a].append((k, b))
-            self.adjacent[b].append((k, a))
-        self.n_walls = self.segs.n
-
-    def _shelves(self, start_room: int) -> int:
-        w = self.w
-        rng = self.rng
-        half_t = w.wall_thickness / 2.0
-        count = 0
-        for r, (x0, y0, x1, y1) in enumerate(self.rooms):
-            if r == start_room or rng.random() >= w.shelf_rooms:
-                continue
-            depth = rng.uniform(*w.shelf_depth)
-            aisle = rng.uniform(*w.aisle_width)
-            along_x = (x1 - x0) >= (y1 - y0)
-            inset = half_t + w.shelf_margin
-            length = (x1 - x0 if along_x else y1 - y0) - 2.0 * inset
-            across = (y1 - y0 if along_x else x1 - x0) - 2.0 * inset
-            n = math.floor((across + aisle) / (depth + aisle))
-            if n < 1 or length < 1.0:
-                continue
-            first = (across - (n * depth + (n - 1) * aisle)) / 2.0 + inset + depth / 2.0
-            for k in range(n):
-                off = first + k * (depth + aisle)
-                if along_x:
-                    self.segs.box((x0 + x1) / 2.0, y0 + off, length, depth)
-                else:
-                    self.segs.box(x0 + off, (y0 + y1) / 2.0, depth, length)
-                count += 1
-        return count
-
-    # -- routes ------------------------------------------------------------------------------
-    def _neighbours(self, room: int) -> list[tuple[int, int]]:
-        """``(door, other room)`` of every door of ``room``."""
-        return self.adjacent[room]
-
-    def _door_point(self, door: int, room: int) -> tuple[float, float]:
-        cx, cy, _, nx, ny = self.doors[door]
-        sign = -1.0 if self.door_rooms[door, 0] == room else 1.0
-        off = self.s.target.door_offset
-        return cx + sign * off * nx, cy + sign * off * ny
-
-    def _room_point(self, room: int, rad: float, ends: list[tuple[float, float]]) -> tuple[float, float] | None:
-        x0, y0, x1, y1 = self.rooms[room]
-        m = self.w.wall_thickness / 2.0 + rad + 0.3
-        u = self.rng.random((_POINT_TRIES, 2))
-        xa, ya, xb, yb = x0 + m, y0 + m, x1 - m, y1 - m
-        k = _free_point(u, xa, ya, xb, yb, rad, np.array(ends, dtype=np.float64).reshape(-1, 2),
-                        self.segs.rows, self.segs.n)
-        if k < 0:
-            return None
-        return xa + u[k, 0] * (xb - xa), ya + u[k, 1] * (yb - ya)
-
-    def _route(self, avoid: int, rad: float) -> NDArray[np.float64] | None:
-        rng = self.rng
-        n_rooms = len(self.rooms)
-        lo, hi = self.s.target.rooms
-        for _ in range(_ROUTE_TRIES):
-            k = int(rng.integers(lo, hi + 1))
-            choices = [r for r in range(n_rooms) if r != avoid] or list(range(n_rooms))
-            seq = [choices[int(rng.integers(len(choices)))]]
-            via: list[int] = []
-            for _ in range(k - 1):
-                options = self._neighbours(seq[-1])
-                if len(seq) > 1 and len(options) > 1:
-                    options = [o for o in options if o[1] != seq[-2]]
-                door, nxt = options[int(rng.integers(len(options)))]
-                via.append(door)
-                seq.append(nxt)
-            points: list[tuple[float, float]] = []
-            ok = True
-            for i, room in enumerate(seq):
-                ends = []
-                if i > 0:
-                    ends.append(self._door_point(via[i - 1], room))
-                if i + 1 < len(seq):
-                    ends.append(self._door_point(via[i], room))
-                if len(seq) == 1:
-                    first = self._room_point(room, rad, [])
-                    if first is None:
-                        ok = False
-                        break
-                    ends = [first]
-                    points.append(first)
-                p = self._room_point(room, rad, ends)
-                if p is None:
-                    ok = False
-                    break
-                if i > 0:
-                    points.append(ends[0])
-                points.append(p)
-                if i + 1 < len(seq):
-                    points.append(ends[-1])
-            if not ok:
-                continue
-            fwd = points
-            loop = fwd + fwd[-2:0:-1] if len(seq) > 1 else fwd
-            route = np.array(loop, dtype=np.float64)
-            if _route_clear(route, rad, self.segs.rows, self.segs.n):
-                return route
+def _build(scenario: Scenario, robot: RobotConfig, rng: np.random.Generator) -> WarehouseLayout | None:
+    """One attempt: the kernel's draw, the connectivity check, the layout (None on failure)."""
+    p, q = _parameters(scenario, float(robot.radius))
+    (ok, segs, ns, n_walls, n_shelves, rooms, doors, door_rooms, start_room, people, routes,
+     n_route, pose, exit_goal, targets) = _attempt(rng, p, q, _outer_walls(*scenario.warehouse.size))
+    if not ok:
         return None
-
-    @staticmethod
-    def _legs(route: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.hstack((route, np.vstack((route[1:], route[:1]))))
-
-    def _behind(self, route: NDArray[np.float64], prad: float) -> tuple | None:
-        """The follow stage's start: the person on a leg, the robot ``start_gap`` behind."""
-        rng = self.rng
-        r = self.robot.radius
-        segs, n = self.segs.rows, self.segs.n
-        m = len(route)
-        for _ in range(20):
-            leg = int(rng.integers(m))
-            nxt = (leg + 1) % m
-            f = rng.random()
-            px, py = route[leg] + f * (route[nxt] - route[leg])
-            gap = rng.uniform(*self.s.following.start_gap)
-            # walk back along the route from the person
-            x, y, j, left = px, py, leg, gap
-            while left > 1e-9:
-                bx, by = route[j]
-                d = math.hypot(x - bx, y - by)
-                if d >= left:
-                    x += (bx - x) * left / d
-                    y += (by - y) * left / d
-                    left = 0.0
-                else:
-                    x, y, left = bx, by, left - d
-                    j = (j - 1) % m
-            if _near(x, y, r + 0.1, segs, n):
-                continue
-            # straight-line distance in the band, and behind the walking direction (a route
-            # walks back the way it came, so walking back from the person can overtake them)
-            ux, uy = route[nxt] - route[leg]
-            dist = math.hypot(px - x, py - y)
-            band = self.s.following.band
-            if not band[0] <= dist <= band[1] or (px - x) * ux + (py - y) * uy < 0.5 * dist * math.hypot(ux, uy):
-                continue
-            if not _leg_clear(x, y, px, py, 0.0, segs, n):
-                continue
-            heading = math.atan2(py - y, px - x)
-            return (px, py, nxt), (x, y, heading)
+    reached = reachable_cells(segs, ns, p[P_W], p[P_H], robot.radius, GRID_CELL, pose[:2], targets)
+    if not reached.all():
         return None
-
-    # -- boxes -------------------------------------------------------------------------------
-    def _boxes(self, legs: NDArray[np.float64], route_r: float, start: tuple[float, float]) -> None:
-        w = self.w
-        counts = self.rng.integers(w.boxes[0], w.boxes[1] + 1, size=len(self.rooms))
-        u = self.rng.random((len(self.rooms), max(1, w.boxes[1]), _BOX_TRIES, 5))
-        cfg = np.array([w.wall_thickness / 2.0, *w.box_size, w.door_keepout, route_r + 0.15,
-                        start[0], start[1], self.robot.radius + w.clearance])
-        self.segs.reserve(4 * int(counts.sum()))
-        self.segs.n = _place_boxes(u, counts.astype(np.int64), self.rooms, cfg, self.doors, legs,
-                                   self.segs.rows, self.segs.n, self.n_walls)
-
-    # -- the whole attempt -------------------------------------------------------------------
-    def build(self) -> WarehouseLayout | None:
-        rng = self.rng
-        s = self.s
-        r = self.robot.radius
-        self._rooms_and_doors()
-        follow = s.stage == "follow"
-        start_room = int(rng.integers(len(self.rooms)))
-        n_shelves = self._shelves(-1 if follow else start_room)
-        t = s.target
-        prad = rng.uniform(*t.radius)
-        pspeed = rng.uniform(*t.speed)
-        robot = None
-        if not follow:
-            x0, y0, x1, y1 = self.rooms[start_room]
-            m = self.w.wall_thickness / 2.0 + r + self.w.clearance
-            robot = (rng.uniform(x0 + m, x1 - m), rng.uniform(y0 + m, y1 - m),
-                     rng.uniform(-math.pi, math.pi))
-        route = self._route(-1 if follow else start_room, prad)
-        if route is None:
-            return None
-        if follow:
-            placed = self._behind(route, prad)
-            if placed is None:
-                return None
-            (px, py, target_wp), robot = placed
-            start_room = self._room_of(robot[0], robot[1])
-        else:
-            px, py = route[0]
-            target_wp = 1 % len(route)
-        people = [(px, py, prad, pspeed, route, target_wp)]
-        all_legs = [self._legs(route)]
-        n_workers = int(rng.integers(s.workers[0], s.workers[1] + 1))
-        for _ in range(n_workers):
-            wrad = rng.uniform(*t.radius)
-            wspeed = rng.uniform(*t.speed)
-            wroute = self._route(-1 if follow else start_room, wrad)
-            if wroute is None:
-                continue
-            leg = int(rng.integers(len(wroute)))
-            nxt = (leg + 1) % len(wroute)
-            f = rng.random()
-            wx, wy = wroute[leg] + f * (wroute[nxt] - wroute[leg])
-            if math.hypot(wx - robot[0], wy - robot[1]) < r + wrad + t.start_keepout:
-                continue
-            if any(math.hypot(wx - q[0], wy - q[1]) < wrad + q[2] + 0.1 for q in people):
-                continue
-            people.append((wx, wy, wrad, wspeed, wroute, nxt))
-            all_legs.append(self._legs(wroute))
-        legs = np.concatenate(all_legs)
-        self._boxes(legs, max(q[2] for q in people), (robot[0], robot[1]))
-
-        # the exit goal: beyond the start room's door nearest the robot
-        exit_goal = self._exit_goal(start_room, robot)
-        targets = np.concatenate([self.doors[:, :2], route, [[px, py]]])
-        ok = reachable_cells(self.segs.rows, self.segs.n, *self.w.size, r, GRID_CELL,
-                             np.array(robot[:2]), targets)
-        if not ok.all():
-            return None
-        return self._layout(people, robot, exit_goal, start_room, n_shelves)
-
-    def _room_of(self, x: float, y: float) -> int:
-        for k, (x0, y0, x1, y1) in enumerate(self.rooms.tolist()):
-            if x0 <= x <= x1 and y0 <= y <= y1:
-                return k
-        return 0
-
-    def _exit_goal(self, room: int, robot: tuple[float, float, float]) -> NDArray[np.float64]:
-        mine = [k for k, (a, b) in enumerate(self.door_rooms) if room in (a, b)]
-        k = min(mine, key=lambda d: math.hypot(self.doors[d, 0] - robot[0], self.doors[d, 1] - robot[1]))
-        cx, cy, _, nx, ny = self.doors[k]
-        sign = 1.0 if self.door_rooms[k, 0] == room else -1.0
-        depth = self.s.following.exit_depth + 0.1
-        return np.array([cx + sign * depth * nx, cy + sign * depth * ny])
-
-    def _layout(self, people: list, robot: tuple, exit_goal: NDArray[np.float64],
-                start_room: int, n_shelves: int) -> WarehouseLayout:
-        n = len(people)
-        k = max(len(q[4]) for q in people)
-        wps = np.zeros((n, k, 2))
-        n_wp = np.zeros(n, dtype=np.int64)
-        vel = np.zeros((n, 2))
-        for i, (x, y, _, speed, route, nxt) in enumerate(people):
-            wps[i, : len(route)] = route
-            n_wp[i] = len(route)
-            dx, dy = route[nxt, 0] - x, route[nxt, 1] - y
-            d = math.hypot(dx, dy) or 1.0
-            vel[i] = speed * dx / d, speed * dy / d
-        world = WorldLayout(
-            room=(float(self.w.size[0]), float(self.w.size[1])),
-            segments=self.segs.rows[: self.segs.n].copy(),
-            circles=np.zeros((0, 3)),
-            ped_pos=np.array([[q[0], q[1]] for q in people], dtype=np.float64),
-            ped_vel=vel,
-            ped_radius=np.array([q[2] for q in people], dtype=np.float64),
-            ped_speed=np.array([q[3] for q in people], dtype=np.float64),
-            ped_waypoints=wps,
-            ped_n_waypoints=n_wp,
-            ped_wp_index=np.array([q[5] for q in people], dtype=np.int64),
-            robot=np.array(robot, dtype=np.float64),
-            goal=exit_goal.copy(),
-            meta={"scenario": self.s.name},
-        )
-        return WarehouseLayout(
-            world=world,
-            rooms=self.rooms,
-            doors=self.doors,
-            door_rooms=self.door_rooms,
-            start_room=start_room,
-            exit_goal=exit_goal,
-            n_walls=self.n_walls,
-            n_shelves=n_shelves,
-            meta={"scenario": self.s.name},
-        )
+    n = people.shape[0]
+    k = int(n_route.max())
+    wps = np.zeros((n, k, 2))
+    for i in range(n):
+        wps[i, : n_route[i]] = routes[i, : n_route[i]]
+    world = WorldLayout(
+        room=(float(p[P_W]), float(p[P_H])),
+        segments=segs[:ns].copy(),
+        circles=np.zeros((0, 3)),
+        ped_pos=people[:, :2].copy(),
+        ped_vel=_velocities(people, routes),
+        ped_radius=people[:, 2].copy(),
+        ped_speed=people[:, 3].copy(),
+        ped_waypoints=wps,
+        ped_n_waypoints=n_route,
+        ped_wp_index=people[:, 4].astype(np.int64),
+        robot=pose,
+        goal=exit_goal.copy(),
+        meta={"scenario": scenario.name},
+    )
+    return WarehouseLayout(
+        world=world,
+        rooms=rooms,
+        doors=doors,
+        door_rooms=door_rooms,
+        start_room=int(start_room),
+        exit_goal=exit_goal,
+        n_walls=int(n_walls),
+        n_shelves=int(n_shelves),
+        meta={"scenario": scenario.name},
+    )
 
 
 def sample_layout(scenario: Scenario, robot: RobotConfig, generator: np.random.Generator) -> WarehouseLayout:
@@ -715,7 +950,7 @@ def sample_layout(scenario: Scenario, robot: RobotConfig, generator: np.random.G
     Raises :class:`GenerationError` when ``warehouse.tries`` attempts all fail.
     """
     for _ in range(scenario.warehouse.tries):
-        layout = _Attempt(scenario, robot, generator).build()
+        layout = _build(scenario, robot, generator)
         if layout is not None:
             return layout
     raise GenerationError(
