@@ -254,7 +254,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--sample-size", type=positive_int, help="samples drawn per tree n_s")
     p.add_argument("--eval-episodes", type=positive_int, help="evaluation trials per candidate n_cv")
     p.add_argument("--max-depth", type=positive_int, help="CART max_depth")
-    p.add_argument("--backend", choices=list(BACKENDS), default="inprocess")
+    p.add_argument(
+        "--backend", choices=list(BACKENDS), default="inprocess",
+        help="where rollouts run (default inprocess); ray joins the cluster at RAY_ADDRESS or starts a "
+        "local Ray that stops with this command, even after kill -9 (Linux; elsewhere run "
+        "`ray stop` after a killed run)",
+    )
     p.add_argument("--workers", type=positive_int, help="worker processes / Ray tasks")
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")

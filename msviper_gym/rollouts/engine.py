@@ -9,6 +9,8 @@ backend       how episodes run
 ``process``   a pool of worker processes (``spawn`` by default), each running whole episodes
 ``ray``       Ray remote tasks, each running whole episodes (``pip install msviper-gym[ray]``);
               uses the running Ray cluster, or starts a local one with ``n_workers`` CPUs
+              that stops with this process, even after ``kill -9`` (on Linux, a watchdog
+              process, :mod:`msviper_gym.rollouts._ray_reaper`; elsewhere ``ray stop``)
 ============= ==============================================================================
 
 Episode ``k`` of a collection is reset with seed ``seed + k`` wherever it runs, and the labels
@@ -20,9 +22,11 @@ array, on every backend (for a native vector env, provided it seeds sub-env ``i`
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import pickle
+import subprocess
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -139,6 +143,7 @@ class RolloutEngine:
         self._ray: Any = None
         self._ray_remote: Any = None
         self._ray_started = False
+        self._ray_reaper: Any = None
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> RolloutEngine:
@@ -148,13 +153,18 @@ class RolloutEngine:
         self.close()
 
     def close(self) -> None:
-        """Stop worker processes (and a Ray instance this engine started)."""
+        """Stop worker processes (and a Ray instance this engine started, with its watchdog)."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
         if self._ray_started and self._ray is not None:
             self._ray.shutdown()
         self._ray_started = False
+        reaper, self._ray_reaper = self._ray_reaper, None
+        if reaper is not None:  # its stdin closed: it stops what Ray left running, then exits
+            reaper.stdin.close()
+            with contextlib.suppress(subprocess.TimeoutExpired):  # it waits at most GRACE_S
+                reaper.wait(timeout=30)
         self._ray = self._ray_remote = None
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
@@ -262,8 +272,14 @@ class RolloutEngine:
                     "backend 'ray' needs Ray: pip install 'msviper-gym[ray]'"
                 ) from exc
             if not ray.is_initialized():
+                from msviper_gym.rollouts import _ray_reaper
+
+                before = _ray_reaper.children(os.getpid())
                 ray.init(num_cpus=self.n_workers, include_dashboard=False, log_to_driver=False)
                 self._ray_started = True
+                # the processes ray.init started (none when it joined a running cluster) are
+                # watched by a reaper that stops them and theirs when this process dies
+                self._ray_reaper = _ray_reaper.start(_ray_reaper.children(os.getpid()) - before)
             self._ray = ray
             self._ray_remote = ray.remote(num_cpus=1)(_run_chunk)
         return self._ray, self._ray_remote
