@@ -108,6 +108,20 @@ EXPERIMENTS: dict[str, Experiment] = {
             "and the oscillation measures before/after on held-out seeds with N1, N2, N+, e_O, "
             "e_R, success and time to goal, beside the paper's numbers.",
         ),
+        Experiment(
+            "highway",
+            "msviper_gym.experiments.highway",
+            "HighwayConfig",
+            "run_highway",
+            "highway-env: MSVIPER vs SSVIPER (each scenario alone) vs VIPER vs BC over four "
+            "scenarios",
+            "The multi-scenario claim in a second domain: the shipped highway expert (DQN over "
+            "highway-fast, merge, roundabout and intersection of envs/highway.toml) distilled by "
+            "MSVIPER over all four, by SSVIPER on each scenario alone, by VIPER and BC on the "
+            "hardest, at one capacity and one budget; every tree tested on held-out episodes of "
+            "every scenario (reward/ts, collision rate, mean speed, tree size), and which trees "
+            "fail on which scenarios.",
+        ),
     )
 }
 
