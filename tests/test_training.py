@@ -101,3 +101,60 @@ def test_train_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     printed = capsys.readouterr().out
     assert "empty:" in printed and "expert:" in printed
     assert (out / "expert.zip").is_file() and (out / "manifest.json").is_file()
+
+
+def test_mixed_stages_name_known_scenarios() -> None:
+    stages = curriculum_stages(ENV_ID, 100, order=["empty+static", "crowd"])
+    assert [s.parts for s in stages] == [["empty", "static"], ["crowd"]]
+    with pytest.raises(TrainingError, match="Did you mean 'static'"):
+        curriculum_stages(ENV_ID, 100, order=["empty+statc"])
+
+
+def test_unknown_algorithm_or_vec_env_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(TrainingError, match="algorithm 'sac'"):
+        train_expert(ENV_ID, tmp_path / "a", stages=[CurriculumStage("empty", 64)], algo="sac")
+    with pytest.raises(TrainingError, match="Did you mean 'subproc'"):
+        train_expert(ENV_ID, tmp_path / "b", stages=[CurriculumStage("empty", 64)],
+                     vec_env="subprocess")
+
+
+@pytest.mark.slow
+def test_a_dqn_on_a_mixed_stage_of_a_scenario_set_file(tmp_path: Path) -> None:
+    """A scenario-set file's stages as scenarios, DQN, two worker processes, one mixed stage:
+    env i runs scenario i mod 2, and the end-of-stage evaluation covers both."""
+    from stable_baselines3 import DQN
+
+    toml = tmp_path / "poles.toml"
+    toml.write_text(
+        'schema_version = 1\n'
+        '[[stages]]\nname = "short"\nenv_id = "CartPole-v1"\nkwargs = {max_episode_steps = 20}\n'
+        '[[stages]]\nname = "long"\nenv_id = "CartPole-v1"\n'
+    )
+    result = train_expert(
+        str(toml),
+        tmp_path / "expert",
+        stages=curriculum_stages(str(toml), 200, order=["short+long"]),
+        n_envs=2,
+        algo="dqn",
+        vec_env="subproc",
+        ppo_kwargs={"learning_starts": 50, "buffer_size": 500},
+        eval_episodes=2,
+        progress=False,
+    )
+    manifest = result.manifest
+    assert manifest["algo"] == "dqn" and manifest["vec_env"] == "subproc"
+    assert manifest["dqn"]["gamma"] == 0.8 and manifest["dqn"]["learning_starts"] == 50
+    stage = manifest["stages"][0]
+    assert stage["scenario"] == "short+long" and stage["total_timesteps"] >= 200
+    assert set(stage["evaluation_by_scenario"]) == {"short", "long"}
+    assert stage["evaluation"]["n_episodes"] == 4
+    assert stage["evaluation_by_scenario"]["short"]["mean_length"] <= 20
+    assert DQN.load(result.model_path).observation_space.shape == (4,)
+
+
+def test_a_scenario_set_file_takes_no_env_kwargs(tmp_path: Path) -> None:
+    toml = tmp_path / "one.toml"
+    toml.write_text('schema_version = 1\n[[stages]]\nname = "a"\nenv_id = "CartPole-v1"\n')
+    with pytest.raises(TrainingError, match=r"\[shared\]"):
+        train_expert(str(toml), tmp_path / "x", stages=[CurriculumStage("a", 64)],
+                     env_kwargs={"render_mode": "rgb_array"})
