@@ -8,6 +8,7 @@ import pytest
 
 import msviper_gym  # noqa: F401
 from msviper_gym.envs.terrain import TerrainEnv, TerrainOptionsError, make_terrain_vector_env
+from msviper_gym.envs.terrain.vector import use_processes
 
 
 @pytest.mark.parametrize("asynchronous", [True, False])
@@ -27,10 +28,22 @@ def test_vector_envs_match_single_envs(asynchronous: bool) -> None:
 
 def test_make_vec_uses_the_vector_entry_point() -> None:
     vec = gym.make_vec("MSViper/Terrain-v0", num_envs=2, vectorization_mode="vector_entry_point")
-    assert isinstance(vec, gym.vector.AsyncVectorEnv)
+    kind = gym.vector.AsyncVectorEnv if use_processes(2) else gym.vector.SyncVectorEnv
+    assert isinstance(vec, kind)
     obs, info = vec.reset(seed=0)
     assert obs.shape == (2, 63) and "vibration" in info
     vec.close()
+
+
+def test_processes_only_up_to_the_cpus() -> None:
+    """Worker processes for 2..cpus envs; one env, or more envs than CPUs, step in-process
+    (100 processes on 2 cores, one per evaluation episode, were several times slower)."""
+    assert [use_processes(n, cpus=2) for n in (1, 2, 3, 50)] == [False, True, False, False]
+    assert use_processes(16, cpus=16) and not use_processes(17, cpus=16)
+    vec = make_terrain_vector_env(3, scenario="flat") if not use_processes(3) else None
+    if vec is not None:
+        assert isinstance(vec, gym.vector.SyncVectorEnv)
+        vec.close()
 
 
 def test_bad_num_envs() -> None:
