@@ -143,6 +143,9 @@ class Table3Config(RunSpec):
         The grids of V (Algorithm 8) and h (Algorithm 7).
     max_success_drop:
         Success a fix may lose on the detection seeds and still be chosen.
+    workers:
+        Distillation seeds run at once, each in its own process (default 1: one after the
+        other in this process); a seed's results do not depend on it.
     overwrite:
         Allow a non-empty ``out``.
     """
@@ -191,6 +194,9 @@ class Table3Config(RunSpec):
     max_success_drop: float = setting(
         0.02, "success a fix may lose on the detection seeds and still be chosen (default "
         "0.02)", check="fraction", parse=_fraction, metavar="F")
+    workers: int = setting(
+        1, "seeds run at once, each in its own worker process (default 1: in this process; "
+        "the results are the same)", check="positive_int", parse=positive_int, metavar="W")
     overwrite: bool = setting(False, "replace a report in --out", check="bool")
 
     def validate(self) -> None:
@@ -311,6 +317,108 @@ def _num(v: Any, digits: int = 3) -> str:
 
 
 # ---------------------------------------------------------------------------- the run
+def _run_seed(config: Table3Config, seed: int, expert_obj: Any, curriculum: list[str],
+              scenario: str, info: Any, verbose: bool
+              ) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """One distillation seed: distil, choose every row's options on the detection seeds, fix
+    and judge on the held-out seeds; return the rows' entries and the trees by name."""
+    from msviper_gym.distill import make_distiller
+    from msviper_gym.experiments.table2 import select_candidate
+    from msviper_gym.experiments.table2.measure import fix_efficiency
+    from msviper_gym.experiments.table2.search import try_options
+    from msviper_gym.fixes import fix_tree
+    from msviper_gym.seeds import detection_seeds, distiller_seeds, heldout_seeds
+
+    n_actions = int(info.n_actions)
+    entries: dict[str, dict[str, Any]] = {}
+    trees: dict[str, Any] = {}
+    det = detection_seeds(seed, config.n_detection_episodes)
+    test = heldout_seeds(seed, config.n_test_episodes)
+    t0 = time.perf_counter()
+    size = ({"n_iter": config.n_iter, "budget": None} if config.n_iter is not None
+            else {"budget": config.budget})
+    if config.max_leaves is not None:
+        size["max_leaf_nodes"] = config.max_leaves
+    d = make_distiller("msviper", scenarios=curriculum, sample_size=config.sample_size,
+                       n_trajectories=config.n_trajectories,
+                       n_eval_episodes=config.n_eval_episodes, seed=seed, **size)
+    d.fit(expert_obj, env_id=config.env_id)
+    used = set().union(*distiller_seeds(d))
+    if used & (set(det) | set(test)):
+        raise Table3Error(f"seed {seed}: detection/held-out seeds overlap the "
+                          "distillation's episodes")
+    tree = d.tree_
+    fit_seconds = time.perf_counter() - t0
+    trees[f"seed{seed}-msviper"] = tree
+    _log(verbose, f"seed {seed}: distilled {tree.n_nodes} nodes ({fit_seconds:.0f} s)")
+    baseline_det = _measure(tree, config, scenario, det, info)
+    for row in config.rows:
+        behaviour, target, _paper = ROWS[row]
+        t0 = time.perf_counter()
+        baseline = {"target": baseline_det[target], "success": baseline_det["success_rate"],
+                    "final_success": baseline_det["success_rate"]}
+        candidates = []
+        for cand in _grid(row, config):
+            n_e = cand["n_episodes"] or config.n_detection_episodes
+            change = try_options(tree, behaviour, config.env_id, scenario,
+                                 range(det.start, det.start + n_e), cand["options"],
+                                 n_actions)
+            m = (_measure(change.tree, config, scenario, det, info) if change.n_plus
+                 else baseline_det)
+            candidates.append({
+                "options": cand["options"], "n_episodes": cand["n_episodes"],
+                "n_found": len(change.findings), "n_plus": change.n_plus, "N2": change.n2,
+                "target": m[target], "success": m["success_rate"],
+                "final_success": m["success_rate"],
+            })
+        chosen, kept = select_candidate(candidates, baseline, config.max_success_drop)
+        entry: dict[str, Any] = {
+            "tree_nodes": int(tree.n_nodes), "tree_depth": int(tree.depth),
+            "sample_size": config.sample_size, "fit_seconds": fit_seconds,
+            "distillation_seeds_used": len(used), "target_metric": target,
+            "detection_seeds": [det.start, det.stop - 1],
+            "heldout_seeds": [test.start, test.stop - 1],
+            "detection_baseline": baseline_det, "candidates": candidates,
+            "chosen": chosen, "chosen_kept_success": kept, "fix": None,
+        }
+        entries[row] = entry
+        if chosen is None:
+            _log(verbose, f"seed {seed} {row}: no candidate changes a node")
+            continue
+        pick = candidates[chosen]
+        n_e = pick["n_episodes"] or config.n_detection_episodes
+        report = fix_tree(tree, behaviour, make_env=config.env_id, scenario=scenario,
+                          n_episodes=n_e, seed=det.start,
+                          eval_episodes=config.n_test_episodes, eval_seed=test.start,
+                          options=pick["options"])
+        mod = report.modification
+        before = _summary(report.before_run, info.dt)
+        after = _summary(report.after_run, info.dt)
+        entry["fix"] = {
+            "options": pick["options"], "N1": mod.n1, "N2": mod.n2, "N+": mod.n_plus,
+            "nodes_found": len(report.findings), "before": before, "after": after,
+            "efficiency": {m: fix_efficiency(before[m], after[m], mod.n_plus, mod.n1)
+                           for m in MEASURES},
+        }
+        trees[f"seed{seed}-{row}"] = mod.tree
+        _log(verbose, f"seed {seed} {row}: {target} {_num(before[target])} -> "
+                      f"{_num(after[target])}, N+ {mod.n_plus} of {mod.n1}, options "
+                      f"{pick['options']} ({time.perf_counter() - t0:.0f} s)")
+    return entries, trees
+
+
+def _seed_in_worker(config: Table3Config, seed: int, expert_path: str, curriculum: list[str],
+                    scenario: str, verbose: bool
+                    ) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """:func:`_run_seed` in a worker process: the expert loaded from its file, the env probed."""
+    from msviper_gym.experiments.expert import load_run_expert
+    from msviper_gym.rollouts import probe_env
+
+    info = probe_env(config.env_id, scenario)
+    return _run_seed(config, seed, load_run_expert(Path(expert_path), None), curriculum,
+                     scenario, info, verbose)
+
+
 def run_table3(
     config: Table3Config | None = None,
     *,
@@ -322,19 +430,17 @@ def run_table3(
     the module docstring. ``expert`` (an Expert, SB3 model or callable) replaces loading
     ``config.expert``."""
     from msviper_gym import resources
-    from msviper_gym.distill import make_distiller
     from msviper_gym.experiments.curriculum import resolve_curriculum
     from msviper_gym.experiments.expert import load_run_expert
-    from msviper_gym.experiments.table2 import select_candidate
-    from msviper_gym.experiments.table2.measure import fix_efficiency
-    from msviper_gym.experiments.table2.search import try_options
-    from msviper_gym.fixes import fix_tree
     from msviper_gym.report import prepare_output_dir
     from msviper_gym.rollouts import probe_env
-    from msviper_gym.seeds import detection_seeds, distiller_seeds, heldout_seeds
+    from msviper_gym.seeds import heldout_seeds
 
     config = config or Table3Config()
     config.validate()
+    if expert is not None and min(config.workers, len(config.seeds)) > 1:
+        raise Table3Error("workers > 1 loads the expert from its file in every worker; give "
+                          "config.expert (a path) instead of an expert object, or workers 1")
     started = time.perf_counter()
     expert_path = resources.resolve_expert_path(
         config.expert if expert is None else None, expert, error=Table3Error, default="terrain")
@@ -347,7 +453,6 @@ def run_table3(
     out = prepare_output_dir(config.out, prefix="table3", overwrite=config.overwrite,
                              written=WRITTEN)
     expert_obj = load_run_expert(expert_path, expert)
-    n_actions = int(info.n_actions)
     result = Table3Result(config=config, out=out, curriculum=curriculum, scenario=scenario,
                           command=command)
     result.per_seed = {r: {} for r in config.rows}
@@ -360,79 +465,23 @@ def run_table3(
     _log(verbose, f"expert on {scenario}: V_b {_num(result.expert['vibration'])}, success "
                   f"{_num(result.expert['success_rate'], 2)} ({time.perf_counter() - t0:.0f} s)")
 
-    for seed in config.seeds:
-        det = detection_seeds(seed, config.n_detection_episodes)
-        test = heldout_seeds(seed, config.n_test_episodes)
-        t0 = time.perf_counter()
-        size = ({"n_iter": config.n_iter, "budget": None} if config.n_iter is not None
-                else {"budget": config.budget})
-        if config.max_leaves is not None:
-            size["max_leaf_nodes"] = config.max_leaves
-        d = make_distiller("msviper", scenarios=curriculum, sample_size=config.sample_size,
-                           n_trajectories=config.n_trajectories,
-                           n_eval_episodes=config.n_eval_episodes, seed=seed, **size)
-        d.fit(expert_obj, env_id=config.env_id)
-        used = set().union(*distiller_seeds(d))
-        if used & (set(det) | set(test)):
-            raise Table3Error(f"seed {seed}: detection/held-out seeds overlap the "
-                              "distillation's episodes")
-        tree = d.tree_
-        fit_seconds = time.perf_counter() - t0
-        trees[f"seed{seed}-msviper"] = tree
-        _log(verbose, f"seed {seed}: distilled {tree.n_nodes} nodes ({fit_seconds:.0f} s)")
-        baseline_det = _measure(tree, config, scenario, det, info)
-        for row in config.rows:
-            behaviour, target, _paper = ROWS[row]
-            t0 = time.perf_counter()
-            baseline = {"target": baseline_det[target], "success": baseline_det["success_rate"],
-                        "final_success": baseline_det["success_rate"]}
-            candidates = []
-            for cand in _grid(row, config):
-                n_e = cand["n_episodes"] or config.n_detection_episodes
-                change = try_options(tree, behaviour, config.env_id, scenario,
-                                     range(det.start, det.start + n_e), cand["options"],
-                                     n_actions)
-                m = (_measure(change.tree, config, scenario, det, info) if change.n_plus
-                     else baseline_det)
-                candidates.append({
-                    "options": cand["options"], "n_episodes": cand["n_episodes"],
-                    "n_found": len(change.findings), "n_plus": change.n_plus, "N2": change.n2,
-                    "target": m[target], "success": m["success_rate"],
-                    "final_success": m["success_rate"],
-                })
-            chosen, kept = select_candidate(candidates, baseline, config.max_success_drop)
-            entry: dict[str, Any] = {
-                "tree_nodes": int(tree.n_nodes), "tree_depth": int(tree.depth),
-                "sample_size": config.sample_size, "fit_seconds": fit_seconds,
-                "distillation_seeds_used": len(used), "target_metric": target,
-                "detection_seeds": [det.start, det.stop - 1],
-                "heldout_seeds": [test.start, test.stop - 1],
-                "detection_baseline": baseline_det, "candidates": candidates,
-                "chosen": chosen, "chosen_kept_success": kept, "fix": None,
-            }
+    workers = min(config.workers, len(config.seeds))
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_seed_in_worker, config, seed, str(expert_path), curriculum,
+                                   scenario, verbose) for seed in config.seeds]
+            outcomes = [f.result() for f in futures]
+    else:
+        outcomes = [_run_seed(config, seed, expert_obj, curriculum, scenario, info, verbose)
+                    for seed in config.seeds]
+    for seed, (entries, seed_trees) in zip(config.seeds, outcomes, strict=True):
+        for row, entry in entries.items():
             result.per_seed[row][seed] = entry
-            if chosen is None:
-                _log(verbose, f"seed {seed} {row}: no candidate changes a node")
-                continue
-            pick = candidates[chosen]
-            n_e = pick["n_episodes"] or config.n_detection_episodes
-            report = fix_tree(tree, behaviour, make_env=config.env_id, scenario=scenario,
-                              n_episodes=n_e, seed=det.start,
-                              eval_episodes=config.n_test_episodes, eval_seed=test.start,
-                              options=pick["options"])
-            mod = report.modification
-            before = _summary(report.before_run, info.dt)
-            after = _summary(report.after_run, info.dt)
-            entry["fix"] = {
-                "options": pick["options"], "N1": mod.n1, "N2": mod.n2, "N+": mod.n_plus,
-                "nodes_found": len(report.findings), "before": before, "after": after,
-                "efficiency": {m: fix_efficiency(before[m], after[m], mod.n_plus, mod.n1)
-                               for m in MEASURES},
-            }
-            trees[f"seed{seed}-{row}"] = mod.tree
-            _log(verbose, f"seed {seed} {row}: {target} {_num(before[target])} -> "
-                          f"{_num(after[target])}, N+ {mod.n_plus} of {mod.n1}, options "
-                          f"{pick['options']} ({time.perf_counter() - t0:.0f} s)")
+        trees.update(seed_trees)
     result.aggregate = aggregate(result)
     result.wall_time = time.perf_counter() - started
     write_report(result, expert_path, trees)

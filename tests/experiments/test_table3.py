@@ -141,3 +141,35 @@ def test_a_tiny_run_measures_every_fix_on_held_out_seeds(tmp_path) -> None:
     # the tree splits on an IMU feature, so the threshold fix has a node to change
     assert data["per_seed"]["vibration-threshold"]["0"]["fix"] is not None
     assert (tmp_path / "t3" / "trees" / "seed0-msviper.json").is_file()
+
+
+@pytest.mark.slow
+def test_seeds_in_worker_processes_give_the_same_results(tmp_path) -> None:
+    """workers=2 runs each seed in its own process: the same entries, trees and report as one
+    seed after the other (only the timings differ)."""
+    from msviper_gym.resources import expert_path
+
+    settings = dict(
+        curriculum=("rough",), seeds=(0, 1), n_iter=1, budget=None, n_trajectories=2,
+        sample_size=300, n_eval_episodes=1, n_test_episodes=3, n_detection_episodes=3,
+        oscillation_detection_episodes=(3,), vibration_thresholds=(0.5,), threshold_shifts=(0.1,),
+        max_leaves=8, expert=str(expert_path("terrain")), rows=("vibration", "vibration-threshold"))
+    runs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        run_table3(Table3Config(workers=workers, out=str(out), **settings), verbose=False)
+        data = json.loads((out / "results.json").read_text())
+        for per in data["per_seed"].values():
+            for entry in per.values():
+                entry.pop("fit_seconds")
+        runs[workers] = data
+        runs[workers, "trees"] = {p.name: p.read_text() for p in sorted((out / "trees").iterdir())}
+    assert runs[1]["per_seed"] == runs[2]["per_seed"]
+    assert runs[1]["aggregate"] == runs[2]["aggregate"] and runs[1]["expert"] == runs[2]["expert"]
+    assert runs[1, "trees"] == runs[2, "trees"] and len(runs[1, "trees"]) >= 2
+
+
+def test_workers_need_the_expert_from_a_file(tmp_path) -> None:
+    config = Table3Config(seeds=(0, 1), workers=2, out=str(tmp_path / "t3"))
+    with pytest.raises(Table3Error, match="workers > 1"):
+        run_table3(config, expert=steer_expert(), verbose=False)

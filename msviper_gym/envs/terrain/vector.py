@@ -16,10 +16,9 @@ way (every env owns its own pybullet client).
 
 from __future__ import annotations
 
+import os
 from functools import partial
 from typing import Any
-
-import os
 
 import gymnasium as gym
 
