@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml $(PLUGIN_SOURCES)
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
 	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
 	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall ./plugins/msviper-gym-speedguard
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall ./plugins/msviper-gym-lanechange
 	touch $(STAMP)
 
 demo: $(STAMP)
