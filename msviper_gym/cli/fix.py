@@ -15,7 +15,12 @@ modifier whose result is not a valid tree (or uses actions the env lacks) is ref
 nothing is written. Plugin options are given as ``--option KEY=VALUE`` (VALUE read as JSON
 when it parses, a comma-separated list of such values, else text), e.g. ``--option m_a=2
 --option rule=forced --option stop_actions=1,3,5,7,8``; the options not given take the defaults
-the plugins declare, and the report's ``options`` records every value used.
+the plugins declare, and the report's ``options`` records every value used. Options whose values
+are actions (``stop_actions``, ``right_action``, ``left_action``, ``allowed_actions``, and those a
+plugin names in ``action_options``) take action ids or the env's action names
+(``--option stop_actions=stop,spin+left``) and are checked against the env's actions (without
+``--env``, the expanded table) before any episode runs: an id out of range or an unknown name is
+refused in one line that names the valid ids and names and the nearest one.
 """
 
 from __future__ import annotations
@@ -220,7 +225,8 @@ def _common(p: argparse.ArgumentParser, *, env_required: bool) -> None:
     )
     p.add_argument(
         "--option", metavar="KEY=VALUE", type=_option, action="append", default=[],
-        help="plugin option (repeatable); VALUE is JSON, a comma-separated list, or text",
+        help="plugin option (repeatable); VALUE is JSON, a comma-separated list, or text; "
+        "action options take the env's action ids or names (stop_actions=stop,3)",
     )
     p.add_argument(
         "--spec", metavar="FILE", default=None,

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from msviper_gym.actions import ActionTable
-from msviper_gym.fixes.contract import PluginError
+from msviper_gym.fixes.contract import OptionError, PluginError
 from msviper_gym.layout import FeatureLayout
 from msviper_gym.tree import DecisionTree
 
@@ -26,10 +26,6 @@ __all__ = [
     "option_int",
     "sector_sides",
 ]
-
-
-class OptionError(PluginError, ValueError):
-    """A plugin option of the wrong type or out of range."""
 
 
 class FindingsError(PluginError, ValueError):

@@ -11,7 +11,8 @@ satisfy a :class:`typing.Protocol` (duck typing, as stable-baselines3 does with 
         description = "leaves that do something bad"
         requires = ("grid",)          # optional: feature-layout groups it needs
         needs_env = False             # optional: True when it runs the tree in an env
-        options = {"m_a": 0}          # optional: its options and their defaults
+        options = {"m_a": 0, "stop_actions": None}  # optional: its options and defaults
+        action_options = ("stop_actions",)  # optional: the options whose values are actions
         target_metric = "freezing_rate"   # optional: what a fix should lower (see metrics)
 
         def detect(self, context: DetectionContext) -> Findings: ...
@@ -38,6 +39,13 @@ plugin with its declared defaults filled in under the options given
 ``context.option(name)`` gives the default a plugin declared. The fix report's ``"options"``
 records the values used.
 
+``action_options`` names the declared options whose values are actions: an action id, an
+action name of the env's table (``"stop"``), or a list of them. Before the detector runs, the
+pipeline checks each such value against the env's actions (else the action table in use) and
+hands the plugin the ids (:func:`check_action_options`): an id out of range or an unknown name
+is refused with an :class:`OptionError` naming the option, the value, the valid ids and names
+and the nearest name. Options not listed there are the plugin's to check.
+
 This module is the data model and the checks; :mod:`msviper_gym.fixes.discovery` finds the
 installed plugins, :mod:`msviper_gym.fixes.pipeline` runs them.
 """
@@ -46,13 +54,15 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
+import numpy as np
+
 from msviper_gym._jsonio import to_jsonable
 from msviper_gym.actions import EXPANDED_ACTIONS, ActionTable
-from msviper_gym.errors import MsviperError, UnknownOptionError, unknown_name_message
+from msviper_gym.errors import MsviperError, UnknownOptionError, short_repr, unknown_name_message
 from msviper_gym.layout import FeatureLayout, MissingFeatureGroupError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -67,6 +77,7 @@ __all__ = [
     "InvalidModificationError",
     "MissingEnvError",
     "Modifier",
+    "OptionError",
     "PluginContractError",
     "PluginError",
     "PluginKind",
@@ -74,6 +85,8 @@ __all__ = [
     "PluginUnavailableError",
     "UnknownOptionError",
     "UnknownPluginError",
+    "action_option_names",
+    "check_action_options",
     "check_options",
     "contract_problems",
     "plugin_options",
@@ -92,6 +105,10 @@ _ARGS = {"detector": ("context",), "modifier": ("tree", "findings", "context")}
 # --------------------------------------------------------------------------- errors
 class PluginError(MsviperError, RuntimeError):
     """Base class of the errors about plugins."""
+
+
+class OptionError(PluginError, ValueError):
+    """A plugin option of the wrong type or out of range."""
 
 
 class PluginContractError(PluginError, TypeError):
@@ -371,6 +388,19 @@ def contract_problems(obj: Any, kind: str) -> list[str]:
     options = getattr(obj, "options", {})
     if not isinstance(options, Mapping) or not all(isinstance(k, str) for k in options):
         problems.append(f"member 'options' must be a mapping of str to defaults, got {options!r}")
+        options = {}
+    acts = getattr(obj, "action_options", ())
+    if isinstance(acts, str) or not (
+        isinstance(acts, (tuple, list, frozenset, set)) and all(isinstance(a, str) for a in acts)
+    ):
+        problems.append(f"member 'action_options' must be a tuple of option names, got {acts!r}")
+    else:
+        undeclared = [a for a in acts if a not in options]
+        if undeclared:
+            problems.append(
+                f"member 'action_options' names options that 'options' does not declare: "
+                f"{undeclared}"
+            )
     return problems
 
 
@@ -400,6 +430,81 @@ def check_options(options: Mapping[str, Any], *plugins: Any) -> dict[str, Any]:
                 unknown_name_message("option", key, sorted(known), context=f"for {names}")
             )
     return dict(options)
+
+
+def action_option_names(*plugins: Any) -> set[str]:
+    """The options of ``plugins`` whose values are actions (their ``action_options``)."""
+    out: set[str] = set()
+    for p in plugins:
+        acts = getattr(p, "action_options", ()) or ()
+        if not isinstance(acts, str):
+            out.update(a for a in acts if isinstance(a, str))
+    return out
+
+
+def check_action_options(
+    options: Mapping[str, Any],
+    *plugins: Any,
+    n_actions: int,
+    names: Sequence[str] = (),
+    where: str = "the env",
+) -> dict[str, Any]:
+    """Return ``options`` with the value of each action option (:func:`action_option_names`)
+    checked and its names replaced by ids.
+
+    A value may be an action id in ``0 .. n_actions - 1``, one of ``names`` (the action table's
+    names, id ``k`` for ``names[k]``), or a list of those; ``None`` (the plugin's default) is
+    kept. ``where`` names the actions' owner in messages (``"MSViper/Indoor-v0"``).
+
+    Raises
+    ------
+    OptionError
+        Naming the option, the value, the valid ids and names, and the nearest name.
+    """
+    names = list(names)[:n_actions]
+    ids = f"{where} has {n_actions} action{'' if n_actions == 1 else 's'}: ids 0..{n_actions - 1}"
+    known = ids + (f", names {_listing_short(names)}" if names else " (no names)")
+    out = dict(options)
+    for key in sorted(action_option_names(*plugins) & set(options)):
+        value = options[key]
+        if value is None:
+            continue
+        many = isinstance(value, (list, tuple))
+        items = list(value) if many else [value]
+        resolved = [_action_id(key, item, n_actions, names, known, ids) for item in items]
+        out[key] = resolved if many else resolved[0]
+    return out
+
+
+def _listing_short(names: Sequence[str], limit: int = 20) -> str:
+    shown = ", ".join(repr(n) for n in names[:limit])
+    return shown + (f", ... ({len(names) - limit} more)" if len(names) > limit else "")
+
+
+def _action_id(
+    key: str, item: Any, n_actions: int, names: Sequence[str], known: str, ids: str
+) -> int:
+    if isinstance(item, str):
+        if item in names:
+            return names.index(item)
+        if not names:
+            raise OptionError(
+                f"option {key!r}: action {short_repr(item)} is a name, but {known}; "
+                "give an action id"
+            )
+        raise OptionError(
+            unknown_name_message(
+                "action", item, names, context=f"in option {key!r} ({ids} or these names)"
+            )
+        )
+    if isinstance(item, bool) or not isinstance(item, (int, np.integer)):
+        raise OptionError(
+            f"option {key!r}: expected an action id or name, got {short_repr(item)} "
+            f"({type(item).__name__}); {known}"
+        )
+    if not 0 <= int(item) < n_actions:
+        raise OptionError(f"option {key!r}: action {int(item)} is out of range; {known}")
+    return int(item)
 
 
 def with_declared_defaults(context: DetectionContext, plugin: Any) -> DetectionContext:

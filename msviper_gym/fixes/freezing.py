@@ -148,7 +148,7 @@ def rotation_actions(table: ActionTable) -> tuple[int, int]:
 def _stop_set(value: Any, table: ActionTable) -> tuple[int, ...]:
     if value is None:
         return stop_actions(table)
-    items = [value] if isinstance(value, (int, np.integer)) else list(value)
+    items = [value] if isinstance(value, (int, np.integer, str)) else list(value)
     out = tuple(option_int(a, "stop_actions", low=0) for a in items)
     if not out:
         raise OptionError("option 'stop_actions' must name at least one action")
@@ -158,8 +158,8 @@ def _stop_set(value: Any, table: ActionTable) -> tuple[int, ...]:
 class FreezingDetector:
     """Stop leaves whose box implies static obstacles (Algorithm 2; see the module docstring).
 
-    Options: ``m_a`` (default 0, most moving cells tolerated), ``stop_actions`` (default: the
-    table's stop actions), ``rule`` (``"paper"`` or ``"forced"``), ``grid_group``.
+    Options: ``m_a`` (default 0, most moving cells tolerated), ``stop_actions`` (ids or names;
+    default: the table's stop actions), ``rule`` (``"paper"`` or ``"forced"``), ``grid_group``.
     """
 
     name = "freezing"
@@ -173,6 +173,7 @@ class FreezingDetector:
         "rule": "paper",
         "grid_group": "grid",
     }
+    action_options = ("stop_actions",)
 
     def detect(self, context: DetectionContext) -> Findings:
         """Flag the freezing leaves of ``context.tree``."""
@@ -249,13 +250,14 @@ def _side_scores(
 class FreezingModifier:
     """Turn each flagged leaf into a pure rotation away from the obstacles (Algorithm 3).
 
-    Options: ``right_action``, ``left_action`` (default: the table's fastest pure rotations,
-    1 and 5), ``grid_group``.
+    Options: ``right_action``, ``left_action`` (an id or name; default: the table's fastest
+    pure rotations, 1 and 5), ``grid_group``.
     """
 
     name = "freezing"
     description = "give freezing leaves a pure rotation away from the obstacles (Algorithm 3)"
     options: Mapping[str, Any] = {"right_action": None, "left_action": None, "grid_group": "grid"}
+    action_options = ("right_action", "left_action")
 
     def modify(
         self, tree: DecisionTree, findings: Findings, context: DetectionContext

@@ -36,6 +36,7 @@ from msviper_gym.fixes.contract import (
     InvalidModificationError,
     PluginRuntimeError,
     _jsonable,
+    check_action_options,
     check_options,
     plugin_options,
     with_declared_defaults,
@@ -225,9 +226,14 @@ def _context(
     seed: int,
     options: dict[str, Any],
     actions: ActionTable | None,
+    plugins: tuple[Any, ...] = (),
 ) -> tuple[DetectionContext, EnvInfo | None]:
     """The context for ``tree`` (layout from the tree, else the env's) and what the env probe
-    read (action table, layout, action count, horizon), ``None`` without an env."""
+    read (action table, layout, action count, horizon), ``None`` without an env.
+
+    The action options of ``plugins`` are checked here, before any episode runs, against the
+    env's actions (else the action table in use), and their names replaced by ids
+    (:func:`~msviper_gym.fixes.contract.check_action_options`)."""
     from msviper_gym.rollouts import probe_env
 
     info = probe_env(make_env, scenario, seed=int(seed)) if make_env is not None else None
@@ -237,6 +243,18 @@ def _context(
     if layout is None and env_layout is not None and len(env_layout) == tree.n_features:
         layout = env_layout
     table = actions or (env_table if isinstance(env_table, ActionTable) else EXPANDED_ACTIONS)
+    if info is not None and info.n_actions is not None:
+        where = make_env if isinstance(make_env, str) else getattr(make_env, "env_id", None)
+        where = where if isinstance(where, str) else "the env"
+        n_actions = info.n_actions
+        names = table.names if table.n == n_actions and (
+            actions is not None or isinstance(env_table, ActionTable)
+        ) else ()
+    else:
+        where, n_actions, names = f"the {table.name!r} action table", table.n, table.names
+    options = check_action_options(
+        options, *plugins, n_actions=n_actions, names=names, where=where
+    )
     context = DetectionContext.for_tree(
         tree, layout=layout, actions=table, make_env=make_env, scenario=scenario,
         n_episodes=n_episodes, seed=seed, options=options,
@@ -260,7 +278,7 @@ def detect_tree(
     parameters. Options must be declared by the detector."""
     det = _resolve(detector, "detector", registry)
     opts = check_options(dict(options or {}), det)
-    context, _ = _context(tree, make_env, scenario, n_episodes, seed, opts, actions)
+    context, _ = _context(tree, make_env, scenario, n_episodes, seed, opts, actions, (det,))
     return run_detector(det, context)
 
 
@@ -314,7 +332,6 @@ def fix_tree(
     det = _resolve(detector, "detector", registry)
     mod = _resolve(det.name if modifier is None else modifier, "modifier", registry)
     opts = check_options(dict(options or {}), det, mod)
-    used = {**opts, **{k: v for k, v in plugin_options(det, mod).items() if k not in opts}}
     n_eval = int(eval_episodes if eval_episodes is not None else n_episodes)
     detection_seeds = [int(seed) + k for k in range(int(n_episodes))]
     first_eval = int(eval_seed) if eval_seed is not None else int(seed) + int(n_episodes)
@@ -325,7 +342,10 @@ def fix_tree(
             f"evaluation seeds {seed_text(evaluation_seeds)} overlap the detection seeds "
             f"{seed_text(detection_seeds)}; choose an evaluation seed outside them"
         )
-    context, info = _context(tree, make_env, scenario, n_episodes, seed, opts, actions)
+    context, info = _context(tree, make_env, scenario, n_episodes, seed, opts, actions,
+                             (det, mod))  # fmt: skip
+    opts = dict(context.options)  # action names given as ids now
+    used = {**opts, **{k: v for k, v in plugin_options(det, mod).items() if k not in opts}}
     findings = run_detector(det, context)
     n_env_actions = info.n_actions if info is not None else None
     change = apply_modifier(mod, findings, context, n_env_actions=n_env_actions)

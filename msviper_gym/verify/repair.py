@@ -392,6 +392,7 @@ class VerifiedRepairModifier:
     name = "verified-repair"
     description = "split violating leaves along the region, set the closest allowed action, re-verify"
     options: Mapping[str, Any] = {"spec": None, "allowed_actions": None, "max_rounds": 50}
+    action_options = ("allowed_actions",)
 
     def modify(self, tree: Any, findings: Findings, context: DetectionContext) -> dict[str, Any]:
         """Repair ``tree`` (a copy) in place; returns the repair's summary.

@@ -246,3 +246,63 @@ def test_option_values_json_lists_and_text() -> None:
     assert _option("stop_actions=[1, 3]") == ("stop_actions", [1, 3])
     assert _option("rule=forced") == ("rule", "forced")
     assert _option("names=a,b") == ("names", ["a", "b"])
+
+
+# ----------------------------------------------------------------------------- action options
+@pytest.mark.parametrize(
+    ("option", "message"),
+    [
+        ("stop_actions=99", "msviper: error: option 'stop_actions': action 99 is out of range; "
+         f"{SYNTHETIC_ID} has 15 actions: ids 0..14, names 'fwd+right', 'spin+right', 'fwd', "
+         "'stop',"),
+        ("stop_actions=1,3,15", "option 'stop_actions': action 15 is out of range"),
+        ("stop_actions=stpo", "msviper: error: unknown action 'stpo' in option 'stop_actions' "
+         f"({SYNTHETIC_ID} has 15 actions: ids 0..14 or these names); expected one of "
+         "['fwd+right', 'spin+right', 'fwd', 'stop',"),
+        ("right_action=-2", "option 'right_action': action -2 is out of range"),
+        ("left_action=spin-left", "Did you mean 'spin+left'?"),
+        ("left_action=1.5", "option 'left_action': expected an action id or name, got 1.5"),
+    ],
+)
+def test_detect_and_fix_check_action_options_against_the_env(
+    capsys, freezing_tree, tmp_path: Path, option: str, message: str
+) -> None:
+    """The case of the issue: ``msviper detect ... --option stop_actions=99`` exited 0."""
+    path, _ = freezing_tree
+    out_path = tmp_path / "fixed.json"
+    for argv in (
+        ("fix", "freezing", str(path), "--env", SYNTHETIC_ID, "--out", str(out_path)),
+        *((("detect", "freezing", str(path), "--env", SYNTHETIC_ID),)
+          if not option.startswith(("right", "left")) else ()),
+    ):  # fmt: skip
+        rc, out, err = run(capsys, *argv, "--option", option)
+        assert rc == 1 and out == ""
+        assert message in err, err
+        assert len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == [path]  # nothing written
+
+
+def test_without_an_env_detect_checks_against_the_expanded_table(capsys, freezing_tree) -> None:
+    path, _ = freezing_tree
+    rc, _, err = run(capsys, "detect", "freezing", str(path), "--option", "stop_actions=15")
+    assert rc == 1
+    assert "the 'expanded' action table has 15 actions: ids 0..14" in err
+
+
+def test_action_options_take_names(capsys, freezing_tree, tmp_path: Path) -> None:
+    path, tags = freezing_tree
+    rc, out, err = run(capsys, "detect", "freezing", str(path), "--env", SYNTHETIC_ID,
+                       "--option", "stop_actions=stop", "--json")
+    assert rc == 0, err
+    data = json.loads(out)
+    assert data["summary"]["stop_actions"] == [3] and data["nodes"] == [tags["frozen"]]
+    out_path = tmp_path / "fixed.json"
+    rc, _, err = run(capsys, "fix", "freezing", str(path), "--env", SYNTHETIC_ID, "--episodes",
+                     "1", "--out", str(out_path), "--option", "left_action=spin+left-gentle",
+                     "--option", "right_action=spin+right-gentle")
+    assert rc == 0, err
+    report = json.loads(report_paths(out_path)[0].read_text())
+    assert report["options_given"] == {"left_action": 8, "right_action": 7}
+    from msviper_gym.tree import DecisionTree
+
+    assert int(DecisionTree.load(out_path).action[tags["frozen"]]) in (7, 8)  # a gentle spin

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
+import numpy as np
 import pytest
 
 from msviper_gym.fixes import discovery
@@ -121,3 +122,141 @@ def test_evaluation_seeds_must_be_held_out() -> None:
     ctx = synthetic_context()
     with pytest.raises(SeedOverlapError, match=r"evaluation seeds 2\.\.4 overlap"):
         fix_tree(ctx.tree, "oscillation", make_env=ctx.make_env, n_episodes=3, eval_seed=2)
+
+
+# --------------------------------------------------------------------------- action options
+class PicksActions:
+    """A detector whose ``stop_actions`` and ``spin`` options are actions; it records what it
+    was given and whether it ran."""
+
+    name = "picks-actions"
+    description = "records its action options"
+    needs_env = True
+    options: Mapping[str, Any] = {"stop_actions": None, "spin": None, "window": 3}
+    action_options = ("stop_actions", "spin")
+    calls: ClassVar[list[dict[str, Any]]] = []
+
+    def detect(self, context: DetectionContext) -> Findings:
+        PicksActions.calls.append(dict(context.options))
+        return Findings(self.name, [], {})
+
+
+@pytest.fixture
+def picks() -> PicksActions:
+    PicksActions.calls = []
+    return PicksActions()
+
+
+BAD_ACTION_OPTIONS = [
+    ({"stop_actions": 99}, r"^option 'stop_actions': action 99 is out of range; "
+     r"the env has 15 actions: ids 0\.\.14, names 'fwd\+right', 'spin\+right', 'fwd', 'stop'"),
+    ({"stop_actions": -1}, r"^option 'stop_actions': action -1 is out of range; the env has 15"),
+    ({"stop_actions": [1, 3, 15]}, r"^option 'stop_actions': action 15 is out of range"),
+    ({"spin": "spin-left"}, r"^unknown action 'spin-left' in option 'spin' \(the env has 15 "
+     r"actions: ids 0\.\.14 or these names\); expected one of \['fwd\+right', .*"
+     r"Did you mean 'spin\+left'\?$"),
+    ({"stop_actions": ["stop", "stpo"]}, r"^unknown action 'stpo' .*Did you mean 'stop'\?$"),
+    ({"spin": 2.0}, r"^option 'spin': expected an action id or name, got 2\.0 \(float\); "
+     r"the env has 15 actions"),
+    ({"spin": True}, r"^option 'spin': expected an action id or name, got True \(bool\)"),
+]
+
+
+@pytest.mark.usefixtures("clean_env")
+@pytest.mark.parametrize(("options", "message"), BAD_ACTION_OPTIONS)
+def test_action_options_outside_the_envs_actions_are_refused_before_detection(
+    picks, options, message
+) -> None:
+    """The case of the issue: ``msviper detect ... --option stop_actions=99`` exited 0."""
+    from msviper_gym.fixes.contract import OptionError
+
+    ctx = synthetic_context()
+    with pytest.raises(OptionError, match=message):
+        detect_tree(ctx.tree, picks, make_env=ctx.make_env, n_episodes=2, options=options)
+    with pytest.raises(OptionError, match=message):
+        fix_tree(ctx.tree, picks, "freezing", make_env=ctx.make_env, n_episodes=2,
+                 options=options)  # fmt: skip
+    assert picks.calls == []  # refused before the detector ran (and so before any episode)
+
+
+@pytest.mark.usefixtures("clean_env")
+def test_action_names_become_ids_and_the_report_records_the_ids(picks) -> None:
+    ctx = synthetic_context()
+    options = {"stop_actions": ["stop", 6, np.int64(1)], "spin": "spin+left", "window": 5}
+    detect_tree(ctx.tree, picks, make_env=ctx.make_env, n_episodes=2, options=options)
+    assert picks.calls[-1] == {"stop_actions": [3, 6, 1], "spin": 5, "window": 5}
+    report = fix_tree(ctx.tree, picks, "freezing", make_env=ctx.make_env, n_episodes=2,
+                      eval_episodes=2, options={"spin": "stop"})  # fmt: skip
+    assert picks.calls[-1]["spin"] == 3 and picks.calls[-1]["stop_actions"] is None
+    assert report.options == {"spin": 3}
+    detect_tree(ctx.tree, picks, make_env=ctx.make_env, n_episodes=2, options={"spin": None})
+    assert picks.calls[-1]["spin"] is None  # the plugin's default stays its own
+
+
+def test_without_an_env_action_options_are_checked_against_the_table_in_use(picks) -> None:
+    from msviper_gym.actions import STANDARD_ACTIONS
+    from msviper_gym.fixes.contract import OptionError
+
+    class Offline(PicksActions):
+        needs_env = False
+
+    picks = Offline()
+    tree = synthetic_tree()
+    with pytest.raises(OptionError, match=r"the 'expanded' action table has 15 actions: ids 0\.\.14"):
+        detect_tree(tree, picks, options={"spin": 15})
+    with pytest.raises(OptionError, match=r"the 'standard' action table has 6 actions: ids 0\.\.5, "
+                       r"names 'fwd\+right', 'spin\+right', 'fwd', 'stop', 'fwd\+left', 'spin\+left'$"):  # fmt: skip
+        detect_tree(tree, picks, options={"spin": 6}, actions=STANDARD_ACTIONS)
+    detect_tree(tree, picks, options={"spin": "spin+left"}, actions=STANDARD_ACTIONS)
+    assert picks.calls[-1]["spin"] == 5
+
+
+def test_an_env_without_action_names_takes_ids_only(picks) -> None:
+    import gymnasium as gym
+
+    from msviper_gym.fixes.contract import OptionError
+
+    class Plain(gym.Env):
+        observation_space = gym.spaces.Box(-1.0, 1.0, (synthetic_tree().n_features,))
+        action_space = gym.spaces.Discrete(4)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return self.observation_space.sample(), {}
+
+        def step(self, action):
+            return self.observation_space.sample(), 0.0, True, False, {}
+
+    def make(scenario: Any, seed: int) -> gym.Env:
+        return Plain()
+
+    with pytest.raises(OptionError, match=r"^option 'spin': action 'stop' is a name, but the env "
+                       r"has 4 actions: ids 0\.\.3 \(no names\); give an action id$"):  # fmt: skip
+        detect_tree(synthetic_tree(), picks, make_env=make, options={"spin": "stop"})
+    with pytest.raises(OptionError, match=r"action 4 is out of range; the env has 4 actions"):
+        detect_tree(synthetic_tree(), picks, make_env=make, options={"spin": 4})
+    assert picks.calls == []
+
+
+def test_the_built_in_plugins_declare_their_action_options() -> None:
+    from msviper_gym.fixes import FreezingDetector, FreezingModifier
+    from msviper_gym.fixes.contract import contract_problems
+    from msviper_gym.verify.repair import VerifiedRepairModifier
+
+    assert FreezingDetector.action_options == ("stop_actions",)
+    assert FreezingModifier.action_options == ("right_action", "left_action")
+    assert VerifiedRepairModifier.action_options == ("allowed_actions",)
+
+    class Undeclared(PicksActions):
+        action_options = ("stop_actions", "speed")
+
+    class NotATuple(PicksActions):
+        action_options = "stop_actions"
+
+    assert contract_problems(PicksActions(), "detector") == []
+    assert contract_problems(Undeclared(), "detector") == [
+        "member 'action_options' names options that 'options' does not declare: ['speed']"
+    ]
+    assert contract_problems(NotATuple(), "detector") == [
+        "member 'action_options' must be a tuple of option names, got 'stop_actions'"
+    ]
