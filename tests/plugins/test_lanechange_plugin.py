@@ -204,6 +204,10 @@ def test_previous_replacement_and_bad_options() -> None:
     ):
         with pytest.raises(PluginError, match=match):
             run_detector(plugins.get_detector("lanechange"), weaver_context(options=options))
+    # the action options are declared (action_options): the pipeline checks them against the
+    # env's 5 actions before any episode runs
+    with pytest.raises(PluginError, match=r"lane_left.*ids 0\.\.4"):
+        fix_tree(context.tree, "lanechange", make_env=make_toy, options={"lane_left": 9})
     with pytest.raises(PluginError, match="'replacement' must be one of"):
         apply_modifier(plugins.get_modifier("lanechange"), findings,
                        weaver_context(options={"replacement": "left"}))

@@ -240,6 +240,8 @@ class LaneChangeDetector:
     needs_env = True
     target_metric = "lane_change_oscillation_rate"
     options: Mapping[str, Any] = {**DEFAULTS, "max_steps": None}
+    # checked against the env's actions by the pipeline before any episode runs
+    action_options = ("lane_left", "lane_right", "idle")
 
     def detect(self, context: DetectionContext) -> Findings:
         """Run the tree and flag the leaves of the reversing lane changes."""
@@ -308,6 +310,7 @@ class LaneChangeModifier:
     name = "lanechange"
     description = "flagged leaves (or their reversing side) keep the lane instead (IDLE)"
     options: Mapping[str, Any] = {"replacement": "idle", "split": True, **DEFAULTS}
+    action_options = ("lane_left", "lane_right", "idle")
 
     def modify(
         self, tree: DecisionTree, findings: Findings, context: DetectionContext

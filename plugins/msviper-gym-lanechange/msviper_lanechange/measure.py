@@ -78,7 +78,7 @@ def run(
     eval_seed: int, options: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], Any]:
     """Detect, fix and measure; returns ``(report, modification)``."""
-    from msviper_gym.fixes import apply_modifier, run_detector
+    from msviper_gym.fixes import apply_modifier, check_action_options, run_detector
     from msviper_gym.plugins import DetectionContext, check_options
     from msviper_gym.rollouts import env_factory, probe_env
 
@@ -93,6 +93,9 @@ def run(
         )
     factory = env_factory(env)
     info = probe_env(factory, scenario, seed=seed)
+    names = info.action_names or ()
+    options = check_action_options(options, detector, modifier, n_actions=info.n_actions,
+                                   names=names, where=env)
     context = DetectionContext.for_tree(
         tree, make_env=factory, scenario=scenario, n_episodes=episodes, seed=seed,
         options=options,
