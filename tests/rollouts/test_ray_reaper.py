@@ -5,6 +5,7 @@ Ray-backend ``msviper distill`` that leaves no process of its Ray session behind
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -68,10 +69,8 @@ def wait_gone(procs: dict[int, int | None], timeout: float) -> set[int]:
 
 
 def kill(pid: int) -> None:
-    try:
+    with contextlib.suppress(OSError):
         os.kill(pid, signal.SIGKILL)
-    except OSError:
-        pass
 
 
 @pytest.mark.parametrize("how", ["kill -9 of the owner", "owner closes the pipe"])
@@ -140,10 +139,8 @@ def descendants(pid: int) -> dict[int, int]:
 def agents_up(procs: dict[int, int]) -> bool:
     names = set()
     for p in procs:
-        try:
+        with contextlib.suppress(OSError):
             names.add(Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0")[0].decode())
-        except OSError:
-            pass
     return any("raylet" in n for n in names) and any("Agent" in n for n in names)
 
 

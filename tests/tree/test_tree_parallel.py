@@ -122,7 +122,7 @@ def test_the_bit_check_agrees_with_isfinite_on_every_kind_of_value(dtype) -> Non
 @pytest.mark.parametrize("layout", ["C", "F", "strided"])
 def test_first_nonfinite_is_the_same_in_every_memory_layout(dtype, layout) -> None:
     rng = np.random.default_rng(3)
-    for trial in range(20):
+    for _trial in range(20):
         X = rng.normal(size=(97, 9)).astype(dtype)
         bad_rows = rng.choice(97, size=int(rng.integers(0, 4)), replace=False)
         for r in bad_rows:
