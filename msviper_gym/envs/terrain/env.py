@@ -80,6 +80,14 @@ def _check_action(action: Any, n: int) -> int:
     return int(value)
 
 
+def _as_slice(index: NDArray[np.intp]) -> slice | NDArray[np.intp]:
+    """``index`` as the equal slice when it is a run of consecutive positions (a slice
+    assignment is cheaper than a fancy-index one and writes the same cells)."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -236,9 +244,12 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._rewards = self.scenarios.rewards
         self._gammas = self._term.gamma ** np.arange(self._term.imu_history)
         self._scan_offsets = self._scan_points()
-        self._i_imu = self.feature_layout.indices(group="imu")
-        self._i_att = self.feature_layout.indices(group="attitude")
-        self._i_elev = self.feature_layout.indices(group="elevation")
+        self._i_imu = _as_slice(self.feature_layout.indices(group="imu"))
+        self._i_att = _as_slice(self.feature_layout.indices(group="attitude"))
+        self._i_elev = _as_slice(self.feature_layout.indices(group="elevation"))
+        self._scan_xy = np.empty((len(self._scan_offsets) + 1, 2))  # the robot, then every cell
+        self._driving = [bool(f > 0.0) for f in self.action_table.fractions[:, 0]]
+        self._commands = [(float(v), float(w)) for v, w in self._velocities]  # (m/s, rad/s) per action
         self._flip_cos = math.cos(math.radians(self._term.flip_angle_deg))
         self._flip = math.radians(self._term.flip_angle_deg)
         self._stuck_window = max(1, round(self._term.stuck_time / self._physics.control_dt))
@@ -264,7 +275,7 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         return self._scenario
 
     def _max_steps(self) -> int:
-        steps = self.scenarios.get(self._scenario).max_steps(self.dt)
+        steps = self._scenario_steps  # the episode's scenario's time limit in steps (reset)
         return steps if self.max_episode_steps is None else min(steps, self.max_episode_steps)
 
     # ------------------------------------------------------------------ sensing
@@ -278,10 +289,13 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
     def _elevation(self, state: HuskyState) -> NDArray[np.float64]:
         cos, sin = math.cos(state.yaw), math.sin(state.yaw)
         rot = np.array([[cos, -sin], [sin, cos]])
-        points = np.vstack([state.position[:2], state.position[:2] + self._scan_offsets @ rot.T])
+        points, xy = self._scan_xy, state.position[:2]
+        points[0] = xy
+        np.add(xy, self._scan_offsets @ rot.T, out=points[1:])
         z = state.position[2]
-        h = self.world.ray_heights(points, z + self.scenarios.height_scan.ray_height, z - self.scenarios.height_scan.ray_height)
-        limit = self.scenarios.height_scan.max_abs
+        scan = self.scenarios.height_scan
+        h = self.world.ray_heights(points, z + scan.ray_height, z - scan.ray_height)
+        limit = scan.max_abs
         base = h[0] if np.isfinite(h[0]) else z
         rel = np.where(np.isfinite(h[1:]), h[1:] - base, -limit)
         return np.clip(rel, -limit, limit)
@@ -296,17 +310,18 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         obs[self._i_imu] = self._rates.ravel()
         obs[self._i_att] = (state.roll, state.pitch)
         obs[self._i_elev] = self._elevation(state)
-        return np.clip(obs, self._low, self._high)
+        return np.clip(obs, self._low, self._high, out=obs)
 
     def _vibration(self) -> float:
         return float(np.abs(self._rates).sum(axis=1) @ self._gammas)
 
     def _fault(self, state: HuskyState) -> bool:
-        return (
-            not state.is_finite()
-            or float(np.linalg.norm(state.linear_velocity)) > self._physics.max_speed
-            or float(np.abs(state.body_rates).max()) > self._physics.max_rate
-        )
+        if not state.is_finite():
+            return True
+        v = state.linear_velocity
+        if math.sqrt(float(v.dot(v))) > self._physics.max_speed:  # np.linalg.norm's own sum
+            return True
+        return max(abs(w) for w in state.body_rates.tolist()) > self._physics.max_rate
 
     # ------------------------------------------------------------------ the API
     def reset(
@@ -322,6 +337,8 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
             self.world = HuskyWorld(self.scenarios.robot, self._physics)
             self._broken = False
         scenario = self.scenarios.get(self._scenario)
+        self._goal_radius = scenario.goal_radius
+        self._scenario_steps = scenario.max_steps(self.dt)
         rng = self.np_random
         self.heightfield = sample_heightfield(scenario, rng)
         self.goal = np.array(sample_goal(scenario, rng))
@@ -343,19 +360,25 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._path_length = 0.0
         self._last_state = state
         self.path = [state.position.copy()]
-        self._window: deque[tuple[NDArray[np.float64], bool]] = deque(maxlen=self._stuck_window + 1)
-        self._window.append((state.position[:2].copy(), True))
+        # the positions of the last stuck_window steps and the one before them, and how many
+        # steps in a row (up to now) drove forward
+        self._window: deque[NDArray[np.float64]] = deque(maxlen=self._stuck_window + 1)
+        self._window.append(state.position[:2].copy())
+        self._driving_run = 0
         self._started = True
         return self._obs.copy(), self._info(state, np.zeros(2), distance)
 
-    def _info(self, state: HuskyState, executed: NDArray[np.float64], distance: float, **flags: bool) -> dict[str, Any]:
+    def _info(
+        self, state: HuskyState, executed: NDArray[np.float64], distance: float,
+        vibration: float | None = None, **flags: bool,
+    ) -> dict[str, Any]:
         info = {
             "is_success": False, "flipped": False, "stuck": False, "off_terrain": False,
             "physics_fault": False, "timeout": False,
         }
         info.update(flags)
         info.update(
-            vibration=self._vibration(),
+            vibration=self._vibration() if vibration is None else vibration,
             roll_rate=float(self._rates[0, 0]),
             pitch_rate=float(self._rates[0, 1]),
             roll=float(state.roll),
@@ -373,8 +396,8 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
         a = _check_action(action, self.action_table.n)
-        linear, angular = self._velocities[a]
-        self.world.drive(float(linear), float(angular))
+        linear, angular = self._commands[a]
+        self.world.drive(linear, angular)
         self.world.step(self._physics.substeps)
         state = self.world.state()
         self._steps += 1
@@ -392,9 +415,11 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._rates[1:] = self._rates[:-1].copy()
         self._rates[0] = state.body_rates[:2]
         distance, angle = self._goal_polar(state)
-        self._path_length += float(np.linalg.norm(state.position[:2] - self._last_state.position[:2]))
+        moved = state.position[:2] - self._last_state.position[:2]
+        self._path_length += math.sqrt(float(moved.dot(moved)))  # np.linalg.norm's own sum
         self.path.append(state.position.copy())
-        self._window.append((state.position[:2].copy(), bool(self.action_table.fractions[a, 0] > 0.0)))
+        self._window.append(state.position[:2].copy())
+        self._driving_run = self._driving_run + 1 if self._driving[a] else 0
         self._obs = self._observe(state, distance, angle, a)
         r = self._rewards
         vibration = self._vibration()
@@ -405,7 +430,7 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
             flags["flipped"], reward = True, reward + r.flipped
         elif max(abs(state.position[0]), abs(state.position[1])) > half - self._term.border:
             flags["off_terrain"], reward = True, reward + r.off_terrain
-        elif distance <= self.scenarios.get(self._scenario).goal_radius:
+        elif distance <= self._goal_radius:
             flags["is_success"], reward = True, reward + r.goal
         elif self._is_stuck():
             flags["stuck"], reward = True, reward + r.stuck
@@ -416,15 +441,35 @@ class TerrainEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._distance = distance
         self._last_state = state
         executed = np.array([state.forward_speed, state.body_rates[2]])
-        return self._obs.copy(), float(reward), terminated, truncated, self._info(state, executed, distance, **flags)
+        info = self._info(state, executed, distance, vibration, **flags)
+        return self._obs.copy(), float(reward), terminated, truncated, info
 
     def _is_stuck(self) -> bool:
+        """The last ``stuck_window`` steps all drove forward and moved the robot less than
+        ``stuck_distance``."""
         window = self._window
-        if len(window) <= self._stuck_window:
+        if len(window) <= self._stuck_window or self._driving_run < self._stuck_window:
             return False
-        if not all(driving for _, driving in list(window)[1:]):
-            return False
-        return float(np.linalg.norm(window[-1][0] - window[0][0])) < self._term.stuck_distance
+        return float(np.linalg.norm(window[-1] - window[0])) < self._term.stuck_distance
+
+    def world_snapshot(self) -> dict[str, Any] | None:
+        """Where things are now, for pictures of an episode (what the evaluation runner records
+        with ``record=("positions",)``): the robot's pose ``robot`` (x, y, yaw), the ``goal``,
+        ``frame_extent`` (the terrain square, which the ``rgb_array`` frame shows edge to edge)
+        and, right after a reset, the terrain's ``heights`` (``[iy, ix]``, y up, spanning that
+        square); ``None`` before the first reset."""
+        if self.heightfield is None:
+            return None
+        state = self._last_state
+        half = self.heightfield.half_size
+        snap: dict[str, Any] = {
+            "robot": np.array([state.position[0], state.position[1], state.yaw], dtype=np.float64),
+            "peds": None, "goal": self.goal.copy(), "room": None,
+            "frame_extent": (-half, half, -half, half),
+        }
+        if self._steps == 0:
+            snap["heights"] = np.asarray(self.heightfield.heights, dtype=np.float64)
+        return snap
 
     def render(self) -> NDArray[np.uint8] | None:
         """A top-down RGB picture of the heightmap with the robot, its path and the goal."""

@@ -139,7 +139,8 @@ class HuskyWorld:
     def __init__(self, robot: RobotConfig, physics: PhysicsConfig) -> None:
         self.robot_config = robot
         self.physics_config = physics
-        self._client: BulletClient | None = BulletClient(connection_mode=pybullet.DIRECT)
+        with quiet_c_output():  # connecting prints 'argv[0]=' on stdout
+            self._client: BulletClient | None = BulletClient(connection_mode=pybullet.DIRECT)
         c = self._client
         self._id = c._client  # the hot calls below go to pybullet with this id directly
         self._command: tuple[float, float] | None = None
@@ -173,6 +174,7 @@ class HuskyWorld:
         self._shape: int | None = None
         self._shape_n = -1
         self.heightfield: Heightfield | None = None
+        self._rays = np.empty((0, 3), dtype=np.float64)
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -254,7 +256,8 @@ class HuskyWorld:
             # frame's y axis) while the command turns, full grip when it drives straight or stops
             axle = r.axle_friction if turning else 1.0
             for j in self.wheels:
-                self.client.changeDynamics(self.robot, j, anisotropicFriction=[1.0, axle, 1.0])
+                pybullet.changeDynamics(self.robot, j, anisotropicFriction=[1.0, axle, 1.0],
+                                        physicsClientId=self._id)
             self._turning = turning
         if (linear, angular) == self._command:
             return  # the velocity motors keep their targets
@@ -299,8 +302,14 @@ class HuskyWorld:
         nothing (off the terrain)."""
         if self._client is None:
             raise PhysicsClosedError("this terrain world is closed; make a new env")
-        starts = np.column_stack([xy, np.full(len(xy), top)])
-        ends = np.column_stack([xy, np.full(len(xy), bottom)])
-        hits = pybullet.rayTestBatch(starts.tolist(), ends.tolist(), collisionFilterMask=_TERRAIN_GROUP,
+        rays = self._rays
+        if rays.shape[0] != len(xy):  # one (k, 3) buffer, reused while k stays the same
+            rays = self._rays = np.empty((len(xy), 3), dtype=np.float64)
+        rays[:, :2] = xy
+        rays[:, 2] = top
+        starts = rays.tolist()
+        rays[:, 2] = bottom
+        hits = pybullet.rayTestBatch(starts, rays.tolist(), collisionFilterMask=_TERRAIN_GROUP,
                                      physicsClientId=self._id)
-        return np.array([h[3][2] if h[0] >= 0 else np.nan for h in hits], dtype=np.float64)
+        nan = math.nan
+        return np.array([h[3][2] if h[0] >= 0 else nan for h in hits], dtype=np.float64)
