@@ -9,9 +9,10 @@ robot crosses the terrain's features; episode resets are part of the timed loops
   a 0.1 s step, no observation, no reset. What the env can at most reach on this machine.
 * **single env**: ``TerrainEnv("rough")`` (with resets; the state includes the 51-ray height
   scan); target >= 1,000 steps/s. The ratio to the physics limit is the env's own overhead.
-* **vector env**: :func:`~msviper_gym.envs.terrain.make_terrain_vector_env` (Gymnasium's
-  ``AsyncVectorEnv``, one worker process per env) for 1, 2, 4, ... workers up to the CPU count,
-  env-steps per second; the scaling column divides by (workers × the 1-worker rate).
+* **vector env**: :func:`~msviper_gym.envs.terrain.make_terrain_vector_env` with
+  ``asynchronous=True`` (Gymnasium's ``AsyncVectorEnv``, one worker process per env) for 1, 2,
+  4, ... workers up to the CPU count, env-steps per second; the scaling column divides by
+  (workers × the 1-worker rate).
 
 Each timed loop runs ``--repeats`` times (default 3) and the best rate is reported with the
 median beside it: on a shared machine the best run is the closest to the code's own speed. The
@@ -116,7 +117,7 @@ def vector_rate(num_envs: int, steps: int, repeats: int = 3, seed: int = 0) -> l
     """Env-steps per second of ``num_envs`` workers (``AsyncVectorEnv``, autoreset)."""
     from msviper_gym.envs.terrain import make_terrain_vector_env
 
-    venv = make_terrain_vector_env(num_envs, scenario=SCENARIO)
+    venv = make_terrain_vector_env(num_envs, asynchronous=True, scenario=SCENARIO)  # processes even for 1
     actions = np.array(_actions(steps * num_envs, seed), dtype=np.int64).reshape(steps, num_envs)
     venv.reset(seed=seed)
     for a in actions[: min(20, steps)]:  # warm-up: workers started, first terrain built
