@@ -118,6 +118,7 @@ def test_a_dict_with_a_part_a_tree_cannot_read_is_one_line(kind, tmp_path) -> No
 
 
 # ---------------------------------------------------------------------------- SB3 experts
+@pytest.mark.slow  # trains a small PPO first (the module's fixture)
 def test_an_sb3_dict_expert_acts_on_dicts_and_on_flat_vectors(ppo) -> None:
     model, _ = ppo
     expert = as_expert(model)
@@ -138,6 +139,7 @@ def test_an_sb3_dict_expert_acts_on_dicts_and_on_flat_vectors(ppo) -> None:
     )
 
 
+@pytest.mark.slow  # trains a small PPO first (the module's fixture)
 def test_a_saved_dict_expert_loads_without_unpickling(ppo) -> None:
     model, path = ppo
     loaded = load_expert(path)  # the safe loader: JSON entries, SB3's class, weights only
@@ -159,6 +161,7 @@ def test_a_saved_dict_dqn_loads_without_unpickling(tmp_path) -> None:
     np.testing.assert_allclose(loaded.q_values(obs), as_expert(model).q_values(obs), atol=1e-6)
 
 
+@pytest.mark.slow  # trains a small PPO first (the module's fixture)
 def test_an_sb3_dict_expert_is_distilled_on_the_flat_vector(ppo, tmp_path) -> None:
     model, path = ppo
 
