@@ -137,15 +137,15 @@ def _advance(
                 hi_x = max(px, qx) + 1e-6
                 lo_y = min(py, qy) - 1e-6
                 hi_y = max(py, qy) + 1e-6
+                # (branch-free: every row is written, the count moves only for a kept one)
                 m = 0
                 for k in range(n_segs[b]):
                     s = segs[b, k]
-                    if (max(s[0], s[2]) < lo_x or min(s[0], s[2]) > hi_x
-                            or max(s[1], s[3]) < lo_y or min(s[1], s[3]) > hi_y):
-                        continue
+                    out = ((max(s[0], s[2]) < lo_x) | (min(s[0], s[2]) > hi_x)
+                           | (max(s[1], s[3]) < lo_y) | (min(s[1], s[3]) > hi_y))
                     for j in range(6):
                         cand[m, j] = s[j]
-                    m += 1
+                    m += not out
                 ray[0] = px
                 ray[1] = py
                 ray[2] = pose[b, 2] + ang

@@ -137,6 +137,7 @@ def step_crowd(
             acc[j, 1] -= wj * ny
 
     # pass 3: the robot, walls and obstacles
+    near = np.empty(n_segments, dtype=np.int64)
     for i in range(n):
         xi = pos[i, 0]
         yi = pos[i, 1]
@@ -156,14 +157,22 @@ def step_crowd(
 
         reach = cutoff + ri
         far = reach + 1e-9  # a bounding box this far away is beyond reach (skipped below too)
+        # the bounding-box cull, branch-free (the kept indices, in order: the forces add up
+        # in segment order), then the exact distances
+        m = 0
         for s in range(n_segments):
+            out = ((xi < min(segments[s, 0], segments[s, 2]) - far)
+                   | (xi > max(segments[s, 0], segments[s, 2]) + far)
+                   | (yi < min(segments[s, 1], segments[s, 3]) - far)
+                   | (yi > max(segments[s, 1], segments[s, 3]) + far))
+            near[m] = s
+            m += not out
+        for j in range(m):
+            s = near[j]
             ax = segments[s, 0]
             ay = segments[s, 1]
             bx = segments[s, 2]
             by = segments[s, 3]
-            if (xi < min(ax, bx) - far or xi > max(ax, bx) + far
-                    or yi < min(ay, by) - far or yi > max(ay, by) + far):
-                continue
             sx = bx - ax
             sy = by - ay
             len2 = sx * sx + sy * sy

@@ -195,14 +195,21 @@ def cast_scan(
         out[i] = max_range
     # A segment whose bounding box lies farther than max_range (plus a margin far above
     # rounding) along x or y cannot be hit; skipping it here saves the call, and the result is
-    # the same as _cast_segment's own range cull. Large worlds have many such segments.
+    # the same as _cast_segment's own range cull. Large worlds have many such segments. The
+    # cull is branch-free (the kept indices, in order), which is several times faster than a
+    # branch per segment that the CPU cannot predict.
     reach = max_range + 1e-6
+    near = np.empty(n_segments, dtype=np.int64)
+    m = 0
     for k in range(n_segments):
-        seg = segments[k]
-        if (min(seg[0], seg[2]) - px > reach or px - max(seg[0], seg[2]) > reach
-                or min(seg[1], seg[3]) - py > reach or py - max(seg[1], seg[3]) > reach):
-            continue
-        _cast_segment(px, py, cos_t, sin_t, seg, beam_cos, beam_sin, fov_lo, step,
+        far = ((min(segments[k, 0], segments[k, 2]) - px > reach)
+               | (px - max(segments[k, 0], segments[k, 2]) > reach)
+               | (min(segments[k, 1], segments[k, 3]) - py > reach)
+               | (py - max(segments[k, 1], segments[k, 3]) > reach))
+        near[m] = k
+        m += not far
+    for j in range(m):
+        _cast_segment(px, py, cos_t, sin_t, segments[near[j]], beam_cos, beam_sin, fov_lo, step,
                       max_range, out)
     for k in range(n_circles):
         _cast_circle(px, py, cos_t, sin_t, circles[k, 0], circles[k, 1], circles[k, 2],

@@ -206,14 +206,23 @@ def _sense_one(
     r = robot_params[0]
     hit = False
     far = r + 1e-9  # a segment whose bounding box is this far away cannot touch the disc
-    for k in range(n_segs[b]):
+    # the bounding-box cull, branch-free (the kept indices, in order), then the exact test
+    n_s = n_segs[b]
+    near = np.empty(n_s, dtype=np.int64)
+    m = 0
+    for k in range(n_s):
+        out = ((px < min(segs[b, k, 0], segs[b, k, 2]) - far)
+               | (px > max(segs[b, k, 0], segs[b, k, 2]) + far)
+               | (py < min(segs[b, k, 1], segs[b, k, 3]) - far)
+               | (py > max(segs[b, k, 1], segs[b, k, 3]) + far))
+        near[m] = k
+        m += not out
+    for j in range(m):
+        k = near[j]
         ax = segs[b, k, 0]
         ay = segs[b, k, 1]
         bx = segs[b, k, 2]
         by = segs[b, k, 3]
-        if (px < min(ax, bx) - far or px > max(ax, bx) + far
-                or py < min(ay, by) - far or py > max(ay, by) + far):
-            continue
         sx = bx - ax
         sy = by - ay
         len2 = sx * sx + sy * sy
