@@ -231,7 +231,8 @@ def _consecutive(trials: list[Trial], positions: list[int]) -> list[list[tuple[i
 
 
 def _positions(ep: Episode) -> None:
-    """Turn an episode's world snapshots into ``positions``/``ped_positions``/``goal``/``room``."""
+    """Turn an episode's world snapshots into ``positions``/``ped_positions``/``goal``/``room``
+(and ``target``/``frame_extent``/``heights`` where the env's snapshot gives them)."""
     snaps = ep.extra.pop("snapshots", None)
     if not snaps or snaps[0] is None:
         return
@@ -242,6 +243,14 @@ def _positions(ep: Episode) -> None:
         ep.extra["ped_positions"] = np.stack(peds) if same else peds
     ep.extra["goal"] = snaps[0]["goal"]
     ep.extra["room"] = snaps[0]["room"]
+    for key in _EPISODE_SNAPSHOT_KEYS:  # what an env's own world_snapshot() may add
+        if snaps[0].get(key) is not None:
+            ep.extra[key] = snaps[0][key]
+
+
+#: Optional keys of a world snapshot kept from the reset's (see
+#: :func:`~msviper_gym.rollouts.world_snapshot`).
+_EPISODE_SNAPSHOT_KEYS = ("target", "frame_extent", "heights")
 
 
 def declared_episode_info(

@@ -39,6 +39,7 @@ _OPTIONAL = (
     "max_episode_steps",
     "scenario_file",
     "default_scenario",
+    "default_expert",
     "kwargs",
     "notes",
 )
@@ -54,6 +55,7 @@ class EnvRecord:
     max_episode_steps: int | None = None
     scenario_file: str | None = None
     default_scenario: str | None = None
+    default_expert: str | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
     notes: str = ""
 

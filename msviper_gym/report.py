@@ -22,8 +22,12 @@ from the JSON it saved:
   below); :func:`plot_trajectories` puts several policies' paths over one background.
 
 The trajectory functions need an env that renders ``rgb_array`` frames and exposes a world
-snapshot (``env.unwrapped.world`` with ``robot``, ``goal``, ``room`` and ``ped_pos``), as
-``MSViper/Indoor-v0`` does.
+snapshot (:func:`msviper_gym.rollouts.world_snapshot`): its own ``env.unwrapped.world_snapshot()``
+(``MSViper/FindFollow-v0`` names the person the robot follows, whose path is drawn dashed red;
+``MSViper/Terrain-v0`` gives its frames' extent and its ground heights, drawn as contours), else
+``env.unwrapped.world`` with ``robot``, ``goal``, ``room`` and ``ped_pos``, as
+``MSViper/Indoor-v0`` has. Per-step ``info`` values (``record_trajectory(info_keys=...)``, e.g.
+V_b) are drawn along the paths by ``plot_trajectories(series=...)``.
 """
 
 from __future__ import annotations
@@ -573,6 +577,14 @@ class Trajectory:
     ``(T + 1, P, 2)`` pedestrian positions (``None`` when their number changed);
     ``frames`` maps step numbers to ``rgb_array`` frames rendered at those steps (a replay of
     the recorded actions; ``replay_consistent`` says whether the replay retraced the path).
+
+    What the env's own world snapshot adds (:func:`msviper_gym.rollouts.world_snapshot`;
+    ``None`` or empty where it gives none): ``target``, the index in ``peds`` of the person
+    the robot follows (drawn as "person"); ``extent``, the world rectangle
+    ``(left, right, bottom, top)`` its frames show (default: the Indoor renderer's,
+    :func:`frame_extent`); ``heights``, a ground elevation grid ``[iy, ix]`` spanning
+    ``extent`` (drawn as contours); and ``series``, per-step ``info`` values asked for with
+    ``record_trajectory(info_keys=...)`` (``T`` values each, after every step).
     """
 
     policy: str
@@ -588,6 +600,17 @@ class Trajectory:
     peds: NDArray[np.float64] | None = None
     frames: dict[int, NDArray[np.uint8]] = field(default_factory=dict)
     replay_consistent: bool = True
+    target: int | None = None
+    extent: tuple[float, float, float, float] | None = None
+    heights: NDArray[np.float64] | None = None
+    series: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+
+    @property
+    def target_path(self) -> NDArray[np.float64] | None:
+        """``(T + 1, 2)`` positions of the followed person (``None`` without one)."""
+        if self.target is None or self.peds is None or self.target >= self.peds.shape[1]:
+            return None
+        return self.peds[:, self.target]
 
     @property
     def steps(self) -> int:
@@ -643,6 +666,7 @@ def record_trajectory(
     n_frames: int = 4,
     render_size: int | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
+    info_keys: Sequence[str] = (),
 ) -> Trajectory:
     """Run one episode of ``policy`` reset with ``seed`` and record it for drawing.
 
@@ -654,11 +678,15 @@ def record_trajectory(
     (default: the env's ``max_episode_steps``, else 1000). ``env_kwargs`` go to ``gym.make``;
     for msviper-gym's Indoor env the frames leave out the lidar beams (``render_beams=False``)
     unless ``env_kwargs`` says otherwise, and ``render_size`` sets their side in pixels.
+    ``info_keys`` are ``info`` entries kept per step as ``Trajectory.series`` (e.g.
+    ``"vibration"``). The env is read through its world snapshot
+    (:func:`msviper_gym.rollouts.world_snapshot`), so an env that gives its own (the person it
+    follows, its frames' extent, its ground heights) gets them drawn.
     """
     import gymnasium as gym
 
     from msviper_gym.evaluation import evaluate
-    from msviper_gym.rollouts import GymEnvFactory, as_actor
+    from msviper_gym.rollouts import GymEnvFactory, as_actor, world_snapshot
 
     if n_frames < 1:
         raise ReportError(f"n_frames must be >= 1, got {n_frames}")
@@ -673,17 +701,27 @@ def record_trajectory(
 
     make_kwargs = {k: v for k, v in kwargs.items() if k != "scenario"}
     result = evaluate(actor, GymEnvFactory(env_id, **make_kwargs), scenario, seeds=[int(seed)],
-                      max_steps=max_steps, record=("positions",))
+                      max_steps=max_steps, record=("positions",), info_keys=tuple(info_keys))
     ep = result.recordings[0]
     if "positions" not in ep.extra:
         raise ReportError(
-            f"{env_id} has no world snapshot (env.unwrapped.world with robot, goal, room, "
-            "ped_pos); trajectories need one"
+            f"{env_id} has no world snapshot (env.unwrapped.world_snapshot(), or "
+            "env.unwrapped.world with robot, goal, room, ped_pos); trajectories need one"
         )
     pose_arr = np.asarray(ep.extra["positions"], dtype=np.float64)
     peds = ep.extra.get("ped_positions")
     goal = np.asarray(ep.extra["goal"], dtype=np.float64)
-    room = (float(ep.extra["room"][0]), float(ep.extra["room"][1]))
+    extent = ep.extra.get("frame_extent")
+    if ep.extra.get("room") is not None:
+        room = (float(ep.extra["room"][0]), float(ep.extra["room"][1]))
+    else:  # no room: the extent's width and height
+        room = (float(extent[1] - extent[0]), float(extent[3] - extent[2])) if extent else (1.0, 1.0)
+    heights = ep.extra.get("heights")
+    series = {
+        key: np.asarray([np.nan if v is None else float(v) for v in ep.extra["info"][key]],
+                        dtype=np.float64)
+        for key in info_keys
+    }
     actions = [int(a) for a in ep.actions]
     outcome = ("collision" if ep.collision else "success" if ep.success
                else "timeout" if (ep.timeout or ep.truncated) else "cut" if ep.cut
@@ -702,7 +740,8 @@ def record_trajectory(
                 frame = replay.render()
                 if frame is not None:
                     frames[t] = np.asarray(frame, dtype=np.uint8)
-            robot = np.asarray(replay.unwrapped.world.robot, dtype=np.float64)
+            snap = world_snapshot(replay)
+            robot = np.asarray(snap["robot"] if snap else np.nan, dtype=np.float64)
             consistent = consistent and bool(np.allclose(robot, pose_arr[t], atol=1e-9))
             if t == steps:
                 break
@@ -724,6 +763,10 @@ def record_trajectory(
         peds=np.asarray(peds, dtype=np.float64) if isinstance(peds, np.ndarray) else None,
         frames=frames,
         replay_consistent=consistent,
+        target=None if ep.extra.get("target") is None else int(ep.extra["target"]),
+        extent=None if extent is None else tuple(float(v) for v in extent),  # type: ignore[arg-type]
+        heights=None if heights is None else np.asarray(heights, dtype=np.float64),
+        series=series,
     )
 
 
@@ -754,13 +797,19 @@ def _draw_path(
     upto: int | None = None,
     label: str | None = None,
     peds: bool = True,
+    person_label: str | None = "person",
 ) -> None:
     end = traj.steps if upto is None else upto
     xy = traj.poses[: end + 1, :2]
     if peds and traj.peds is not None and traj.peds.shape[1]:
         tracks = traj.peds[: end + 1]
         for p in range(tracks.shape[1]):
-            ax.plot(tracks[:, p, 0], tracks[:, p, 1], color="#eb8c28", alpha=0.45, linewidth=1.0)
+            if p != traj.target:
+                ax.plot(tracks[:, p, 0], tracks[:, p, 1], color="#eb8c28", alpha=0.45,
+                        linewidth=1.0)
+    person = traj.target_path
+    if peds and person is not None:
+        _draw_person(ax, person[: end + 1], person_label)
     ax.plot(
         xy[:, 0],
         xy[:, 1],
@@ -784,24 +833,53 @@ def _draw_path(
         )
 
 
-def _background(ax: Any, traj: Trajectory, step: int = 0) -> None:
+#: Colour of the followed person's path.
+PERSON_COLOR = "#c51b1b"
+
+
+def _draw_person(ax: Any, xy: NDArray[np.float64], label: str | None = "person") -> None:
+    """The followed person's path: a dashed red line from a ring (start) to a disc (end)."""
+    ax.plot(xy[:, 0], xy[:, 1], color=PERSON_COLOR, linewidth=1.6, linestyle="--", label=label,
+            path_effects=_outline())
+    ax.plot(xy[0, 0], xy[0, 1], marker="o", markersize=7, markerfacecolor="none",
+            markeredgecolor=PERSON_COLOR, markeredgewidth=1.8, linestyle="none")
+    ax.plot(xy[-1, 0], xy[-1, 1], marker="o", markersize=6, color=PERSON_COLOR,
+            markeredgecolor="white", linestyle="none")
+
+
+def _background(ax: Any, traj: Trajectory, step: int = 0, *, contours: bool = False) -> None:
     frame = traj.frames.get(step)
     if frame is None:  # no frame: draw the room outline and the goal only
-        ax.add_patch(_rect(traj.room))
+        left, right, bottom, top = traj.extent or (0.0, traj.room[0], 0.0, traj.room[1])
+        ax.add_patch(_rect((right - left, top - bottom), (left, bottom)))
         ax.plot(*traj.goal, marker="o", color="#28aa46", markersize=10)
-        ax.set_xlim(0, traj.room[0])
-        ax.set_ylim(0, traj.room[1])
+        ax.set_xlim(left, right)
+        ax.set_ylim(bottom, top)
+    else:
+        extent = traj.extent or frame_extent(traj.room, frame.shape[0])
+        ax.imshow(frame, extent=extent, origin="upper", interpolation="antialiased")
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+    if contours and traj.heights is not None and traj.extent is not None:
+        _height_contours(ax, traj.heights, traj.extent)
+
+
+def _height_contours(ax: Any, heights: NDArray[np.float64],
+                     extent: tuple[float, float, float, float]) -> None:
+    """Labelled contour lines of a ground elevation grid (m) over ``extent``."""
+    ny, nx = heights.shape
+    x = np.linspace(extent[0], extent[1], nx)
+    y = np.linspace(extent[2], extent[3], ny)
+    if float(np.ptp(heights)) < 1e-6:
         return
-    extent = frame_extent(traj.room, frame.shape[0])
-    ax.imshow(frame, extent=extent, origin="upper", interpolation="antialiased")
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
+    lines = ax.contour(x, y, heights, levels=10, colors="#3b2f22", linewidths=0.6, alpha=0.7)
+    ax.clabel(lines, inline=True, fontsize=6, fmt="%.1f m")
 
 
-def _rect(room: tuple[float, float]) -> Any:
+def _rect(room: tuple[float, float], corner: tuple[float, float] = (0, 0)) -> Any:
     from matplotlib.patches import Rectangle
 
-    return Rectangle((0, 0), room[0], room[1], fill=False, edgecolor="#3c3c3c", linewidth=2)
+    return Rectangle(corner, room[0], room[1], fill=False, edgecolor="#3c3c3c", linewidth=2)
 
 
 def _duration(traj: Trajectory, step: int) -> str:
@@ -819,16 +897,19 @@ def plot_trajectory(
     title: str | None = None,
     color: str | None = None,
 ) -> Path:
-    """Draw one episode: the world at the reset (the env's own frame) with the robot's path, the
-    pedestrians' tracks (orange), start (dot) and end (star: goal, cross: collision, square:
-    timeout); below, the frames rendered during the episode with the path so far."""
+    """Draw one episode: the world at the reset (the env's own frame, with contour lines where
+    the env gives ground heights) with the robot's path, the pedestrians' tracks (orange; the
+    followed person's path dashed red), start (dot) and end (star: goal, cross: collision,
+    square: timeout); below, the frames rendered during the episode with the path so far."""
     fig = _new_figure(8.0, 10.2)
     strip = sorted(traj.frames)
     grid = fig.add_gridspec(2, max(1, len(strip)), height_ratios=[3.2, 1.0])
     ax = fig.add_subplot(grid[0, :])
     color = color or _color(traj.policy, 0)
-    _background(ax, traj, 0)
+    _background(ax, traj, 0, contours=True)
     _draw_path(ax, traj, color)
+    if traj.target_path is not None:
+        ax.legend(fontsize=9, loc="best", framealpha=0.85)
     ax.set_title(title or _trajectory_title(traj), fontsize=11)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -840,6 +921,16 @@ def plot_trajectory(
         sub.set_xticks([])
         sub.set_yticks([])
     return _save(fig, path)
+
+
+def _crop(ax: Any, points: Sequence[NDArray[np.float64]], margin: float) -> None:
+    """Limit ``ax`` to a square around ``points`` with ``margin`` (m), inside its limits."""
+    xy = np.vstack(points)
+    lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
+    centre, half = (lo + hi) / 2.0, float((hi - lo).max()) / 2.0
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    ax.set_xlim(max(x0, centre[0] - half), min(x1, centre[0] + half))
+    ax.set_ylim(max(y0, centre[1] - half), min(y1, centre[1] + half))
 
 
 def _trajectory_title(traj: Trajectory) -> str:
@@ -855,21 +946,56 @@ def plot_trajectories(
     path: str | os.PathLike[str],
     *,
     title: str | None = None,
+    series: str | None = None,
+    series_label: str | None = None,
+    crop: float | None = None,
 ) -> Path:
     """Draw several policies' episodes of the same seed over one background (the world at the
-    reset, from the first trajectory's frame), one colour per policy."""
+    reset, from the first trajectory's frame, with contour lines where the env gives ground
+    heights), one colour per policy; the followed person's path (where the env has one) is
+    the first episode's. ``series``: a per-step ``info`` key the trajectories recorded
+    (``Trajectory.series``, e.g. ``"vibration"``), drawn below against time, one line per
+    policy (``series_label`` names its axis). ``crop``: show only the paths and the goal with
+    this margin (m), a square, instead of the whole world."""
     if not trajectories:
         raise ReportError("plot_trajectories needs at least one trajectory")
     first = next(iter(trajectories.values()))
-    fig = _new_figure(7.5, 7.5)
-    ax = fig.add_subplot(1, 1, 1)
-    _background(ax, first, 0)
+    if series is None:
+        fig = _new_figure(7.5, 7.5)
+        ax = fig.add_subplot(1, 1, 1)
+    else:
+        missing = [n for n, t in trajectories.items() if series not in t.series]
+        if missing:
+            raise ReportError(f"trajectory {missing[0]!r} recorded no {series!r} series "
+                              f"(record_trajectory(info_keys=[{series!r}]))")
+        fig = _new_figure(7.5, 10.0)
+        grid = fig.add_gridspec(2, 1, height_ratios=[3.0, 1.1])
+        ax = fig.add_subplot(grid[0, 0])
+    _background(ax, first, 0, contours=True)
+    several = len(trajectories) > 1
     for k, (name, traj) in enumerate(trajectories.items()):
         label = f"{name}: {traj.outcome}, {_duration(traj, traj.steps)}"
-        _draw_path(ax, traj, _color(name, k), label=label, peds=k == 0)
+        _draw_path(ax, traj, _color(name, k), label=label, peds=k == 0,
+                   person_label=f"person ({name}'s episode)" if several else "person")
     ax.legend(fontsize=9, loc="best", framealpha=0.85)
+    if crop is not None:
+        _crop(ax, [t.poses[:, :2] for t in trajectories.values()] + [first.goal[None, :2]],
+              float(crop))
     where = f"{first.scenario}, seed {first.seed}" if first.scenario else f"seed {first.seed}"
     ax.set_title(title or f"Same start, same seed: {where}", fontsize=11)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    if series is not None:
+        low = fig.add_subplot(grid[1, 0])
+        for k, (name, traj) in enumerate(trajectories.items()):
+            values = traj.series[series]
+            step = traj.dt if traj.dt is not None else 1.0
+            t = step * np.arange(1, len(values) + 1)
+            mean = float(np.nanmean(values)) if len(values) else float("nan")
+            low.plot(t, values, color=_color(name, k), linewidth=1.4,
+                     label=f"{name}: mean {mean:.3f}")
+        low.set_xlabel("time (s)" if first.dt is not None else "step")
+        low.set_ylabel(series_label or series)
+        low.grid(alpha=0.3)
+        low.legend(fontsize=8, loc="best", framealpha=0.85)
     return _save(fig, path)

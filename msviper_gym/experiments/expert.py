@@ -9,17 +9,54 @@ from typing import Any
 from msviper_gym import resources
 from msviper_gym.experiments.spec import RunSpecError
 
-__all__ = ["expert_env_kwargs", "load_run_expert", "manifest_env_kwargs", "resolve_expert_path"]
+__all__ = [
+    "default_expert",
+    "expert_env_kwargs",
+    "load_run_expert",
+    "manifest_env_kwargs",
+    "resolve_expert_path",
+]
 
 
 def resolve_expert_path(
-    path: str | None, expert: Any = None, *, error: type[RunSpecError] = RunSpecError
+    path: str | None,
+    expert: Any = None,
+    *,
+    error: type[RunSpecError] = RunSpecError,
+    env_id: str | None = None,
 ) -> Path:
-    """The expert file to use: ``path``, or the shipped Indoor expert when ``path`` is ``None``;
-    checked to exist unless an ``expert`` object is given (then its name stands for the path).
-    Raises ``error`` (one line) for a missing file
+    """The expert file to use: ``path``, or, when ``path`` is ``None``, the shipped expert of
+    ``env_id`` (:func:`default_expert`; without ``env_id`` the shipped Indoor expert); checked
+    to exist unless an ``expert`` object is given (then its name stands for the path). Raises
+    ``error`` (one line) for a missing file
     (:func:`msviper_gym.resources.resolve_expert_path` with the run's error class)."""
-    return resources.resolve_expert_path(path, expert, error=error)
+    if env_id is None or path is not None or expert is not None:
+        return resources.resolve_expert_path(path, expert, error=error)
+    name = default_expert(env_id)
+    if name is None:
+        raise error(
+            f"no shipped expert for {env_id} (registry.toml names a default_expert for "
+            f"{', '.join(_envs_with_experts()) or 'no env'}); pass --expert ZIP"
+        )
+    return resources.resolve_expert_path(None, error=error, default=name)
+
+
+def default_expert(env_id: str) -> str | None:
+    """The shipped expert (a folder of ``experts/``) that ``registry.toml`` names as
+    ``default_expert`` of ``env_id``; ``None`` for an env it names none for, or that no
+    msviper-gym registry lists."""
+    from msviper_gym.registration import RegistryError, env_record
+
+    try:
+        return env_record(env_id).default_expert
+    except RegistryError:
+        return None
+
+
+def _envs_with_experts() -> list[str]:
+    from msviper_gym.registration import load_registry
+
+    return [r.id for r in load_registry() if r.default_expert is not None]
 
 
 def load_run_expert(path: Path, expert: Any = None) -> Any:

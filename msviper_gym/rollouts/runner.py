@@ -193,11 +193,21 @@ class _Recorder:
 def world_snapshot(env: Any) -> dict[str, Any] | None:
     """A :class:`StepRecording` snapshot of where things are, for pictures of an episode.
 
-    Reads ``env.unwrapped.world`` (msviper-gym's Indoor env has one: a layout with ``robot``
-    pose, ``ped_pos``, ``goal`` and ``room``) and returns copies of ``robot`` (the pose),
-    ``peds`` (pedestrian positions, ``None`` without), ``goal`` and ``room`` (``None`` where
-    absent); ``None`` when the env exposes no world with a ``robot``.
+    An env that defines ``world_snapshot()`` (``env.unwrapped.world_snapshot``) answers for
+    itself: a dict with at least ``robot`` (the ``(3,)`` pose x, y, heading), ``peds``,
+    ``goal`` and ``room`` as below (``None`` where it has none), and optionally ``target`` (the
+    index in ``peds`` of the person the robot follows), ``frame_extent`` (the world rectangle
+    ``(left, right, bottom, top)`` its ``rgb_array`` frames show) and ``heights`` (a ground
+    elevation grid ``heights[iy, ix]`` spanning ``frame_extent``, y up; given in the snapshot
+    after a reset only). Otherwise this reads ``env.unwrapped.world`` (msviper-gym's Indoor env
+    has one: a layout with ``robot`` pose, ``ped_pos``, ``goal`` and ``room``) and returns
+    copies of ``robot`` (the pose), ``peds`` (pedestrian positions, ``None`` without), ``goal``
+    and ``room`` (``None`` where absent); ``None`` when the env exposes no world with a
+    ``robot``.
     """
+    own = getattr(getattr(env, "unwrapped", env), "world_snapshot", None)
+    if callable(own):
+        return own()
     world = getattr(getattr(env, "unwrapped", env), "world", None)
     if world is None or not hasattr(world, "robot"):
         return None

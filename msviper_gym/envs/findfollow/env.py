@@ -181,6 +181,16 @@ class FindFollowEnv(NavigationEnv):
         """The warehouse of the current episode (rooms, doors; its world as drawn at reset)."""
         return self.sim.layouts[0]
 
+    def world_snapshot(self) -> dict[str, Any]:
+        """Where things are now, for pictures of an episode (what the evaluation runner records
+        with ``record=("positions",)``): the robot's pose ``robot`` (x, y, heading), every
+        walker's position ``peds`` (the person is pedestrian ``target`` = 0, the others are
+        workers), the current ``goal`` and the warehouse's extent ``room`` (width, height)."""
+        w = self.world
+        return {"robot": np.array(w.robot, dtype=np.float64), "peds": np.array(w.ped_pos, dtype=np.float64),
+                "goal": np.array(w.goal, dtype=np.float64), "room": (float(w.room[0]), float(w.room[1])),
+                "target": 0}
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
