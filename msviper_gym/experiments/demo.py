@@ -5,6 +5,7 @@
     msviper demo                                  # the shipped Indoor expert, default budget
     msviper demo --expert ppo.zip --out reports/mine --seed 3
     msviper demo --quick                          # a tiny budget (seconds), for tests
+    msviper demo --env MSViper/Terrain-v0         # its shipped expert, its fix, its budget
 
 >>> from msviper_gym.experiments.demo import DemoConfig, run_demo
 >>> run = run_demo(DemoConfig(expert="ppo.zip", out="reports/a"))      # doctest: +SKIP
@@ -15,12 +16,16 @@ The pipeline
 :data:`PIPELINE` is the whole job, top to bottom. Each entry is a named step, a function of the
 :class:`DemoRun` (every setting, in ``run.config``, plus everything the steps made so far)::
 
-    load expert          the expert .zip (default: the shipped Indoor expert), its manifest
+    load expert          the expert .zip (default: the env's shipped expert, registry.toml's
+                         default_expert), its manifest
     distil SSVIPER       VIPER (DAgger) on the final curriculum stage only, the whole budget
     distil MSVIPER       DAgger on every curriculum stage in order (Algorithm 1), linear w_e
-    detect and fix       the freezing detector on the MSVIPER tree; the tree is measured on
-                         detection episodes of ``blockade`` first, and the fix is applied only
-                         when it froze there (or with ``--fix-always``), then measured
+    detect and fix       the env's fix (:class:`EnvDemo`) on the MSVIPER tree. Freezing
+                         (Indoor, FindFollow): the tree is measured on detection episodes of
+                         ``blockade`` (FindFollow: ``exit``) first, and the fix is applied only
+                         when it froze there (or with ``--fix-always``). Vibration (Terrain):
+                         options chosen as Table III chooses them on detection episodes of
+                         ``rough``, applied only when they lower V_b there. Then measured
                          before/after on held-out episodes, drawn on the same seed
     verify and repair    ``specs/indoor-safety.toml`` on the MSVIPER tree: the first property
                          (in file order) that it violates is shown with a witness, repaired by
@@ -58,10 +63,20 @@ from that env's action table (:func:`fix_options`), and the repair may assign on
 * The trajectory images show test episode 0 of the final stage (seed ``test_seed``) for every
   policy: the same world, the same start.
 
+The env's demo
+--------------
+What differs between envs is data, :data:`ENV_DEMOS` (an :class:`EnvDemo` per env id): the fix
+(a key of :data:`FIX_STEPS`), the defaults of the settings a run does not give (the fix's stage,
+the property file, the budget; :meth:`DemoConfig.from_settings` and the command line apply
+them), a per-step ``info`` series (Terrain's V_b) shown in the results table and along the
+fix's paths, and the crop of that picture. The pictures take what the env's world snapshot
+gives (:func:`msviper_gym.rollouts.world_snapshot`): FindFollow's person, Terrain's heights.
+
 Budget
 ------
 :data:`DEFAULT_BUDGET` keeps the whole command within about five minutes on a 2-core machine
-(see its comment for the measurement); :data:`QUICK_BUDGET` runs in seconds and exists for tests.
+(see its comment for the measurement); FindFollow-v0 and Terrain-v0 take a smaller one
+(:data:`ENV_DEMOS`); :data:`QUICK_BUDGET` runs in seconds and exists for tests.
 """
 
 from __future__ import annotations
@@ -69,7 +84,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -78,7 +93,12 @@ from msviper_gym import resources
 from msviper_gym import seeds as seed_ranges
 
 # the report step (README.md, metrics.json ...) and the policies' display names live there
-from msviper_gym.experiments.demo_report import LABELS, metrics_document, write_report
+from msviper_gym.experiments.demo_report import (
+    FIXED_LABELS,
+    LABELS,
+    metrics_document,
+    write_report,
+)
 from msviper_gym.experiments.spec import EpisodeCaps, RunSpecError, positive_int, setting
 from msviper_gym.seeds import FIX_OFFSET, SeedRangeError, fix_seeds, test_seeds, used_seeds
 
@@ -144,6 +164,81 @@ FIX_OPTIONS: dict[str, Any] = {
 
 #: The property file the verify-and-repair step checks (``None``: no such step).
 DEFAULT_SPEC = "specs/indoor-safety.toml"
+
+
+@dataclass(frozen=True)
+class EnvDemo:
+    """What the demo does in one env: the defaults it takes there, the fix it applies and how
+    it draws the paths (one entry of :data:`ENV_DEMOS` per env; the steps read it, no step
+    asks which env it runs in).
+
+    Parameters
+    ----------
+    fix:
+        The behaviour the detect-and-fix step fixes on the MSVIPER tree: a key of
+        :data:`FIX_STEPS` (``"freezing"``, ``"vibration"``), ``None`` for no such step.
+    settings:
+        :class:`DemoConfig` defaults in this env, for every setting a run does not give
+        (:meth:`DemoConfig.from_settings`, the command line): the fix's stage, the property
+        file, a budget that keeps the run within five minutes here.
+    series:
+        A per-step ``info`` key (``"vibration"``: V_b) averaged over every step in the results
+        table and drawn along the paths before and after the fix; ``None``: none.
+    series_label:
+        Its name in the tables and on the plot's axis.
+    crop:
+        Margin (m) of the fix's trajectory picture around the paths and the goal; ``None``: the
+        whole world.
+    why:
+        Why this fix in this env, one sentence for the report.
+    """
+
+    fix: str | None = None
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    series: str | None = None
+    series_label: str | None = None
+    crop: float | None = None
+    why: str = ""
+
+
+#: The demo in each env that has one (the key is the env id); any other env gets
+#: :data:`OTHER_ENV_DEMO` (no fix step, no property file). Indoor's settings are
+#: :class:`DemoConfig`'s own defaults.
+ENV_DEMOS: dict[str, EnvDemo] = {
+    "MSViper/Indoor-v0": EnvDemo(
+        fix="freezing",
+        why="a robot among boxes and people freezes in front of obstacles (the paper's Table II)",
+    ),
+    "MSViper/FindFollow-v0": EnvDemo(
+        fix="freezing",
+        # follow episodes last their whole 60 s when the robot keeps up (Indoor's end at the
+        # goal), so the Indoor budget took over 5 min here: a quarter of it (README's demo)
+        settings={"fix_scenario": "exit", "spec": DEFAULT_SPEC, "budget": 100,
+                  "n_eval_episodes": 10, "n_test_episodes": 20, "n_fix_episodes": 40},
+        why="the same robot and lidar as Indoor-v0; leaving a box-filled room (`exit`) is where "
+            "a tree can freeze in front of an obstacle",
+    ),
+    "MSViper/Terrain-v0": EnvDemo(
+        fix="vibration",
+        # pybullet steps ~30x slower than the Indoor kernel: a quarter of Indoor's budget and
+        # Table III's n_s = 10,000 (README's demo)
+        settings={"fix_scenario": "rough", "spec": None, "budget": 100, "sample_size": 10_000,
+                  "n_eval_episodes": 10, "n_test_episodes": 20, "n_fix_episodes": 50},
+        series="vibration",
+        series_label="V_b (rad/s)",
+        crop=3.0,
+        why="an outdoor robot on open, uneven ground has no obstacle to freeze at; its "
+            "behaviour to fix is the vibration V_b (the paper's Table III)",
+    ),
+}
+
+#: The demo in an env :data:`ENV_DEMOS` does not list: distil, test and draw only.
+OTHER_ENV_DEMO = EnvDemo(settings={"fix_scenario": None, "spec": None})
+
+
+def env_demo(env_id: str) -> EnvDemo:
+    """The :class:`EnvDemo` of ``env_id`` (:data:`ENV_DEMOS`, else :data:`OTHER_ENV_DEMO`)."""
+    return ENV_DEMOS.get(env_id.rpartition(":")[2], OTHER_ENV_DEMO)
 
 
 def fix_options(table: Any) -> tuple[dict[str, Any], str]:
@@ -281,13 +376,19 @@ class DemoConfig(EpisodeCaps):
 
     @classmethod
     def quick_budget(cls, **settings: Any) -> DemoConfig:
-        """The ``--quick`` configuration (:data:`QUICK_BUDGET`), updated by ``settings``."""
-        return cls(**{**QUICK_BUDGET, "quick": True, **settings})
+        """The ``--quick`` configuration (:data:`QUICK_BUDGET`) in the env of ``settings``
+        (its :class:`EnvDemo` defaults under it), updated by ``settings``."""
+        return cls(**{**_env_settings(settings), **QUICK_BUDGET, "quick": True, **settings})
 
     @classmethod
     def from_settings(cls, **settings: Any) -> DemoConfig:
-        """:meth:`quick_budget` when ``settings`` ask for ``quick``, else the defaults."""
-        return cls.quick_budget(**settings) if settings.get("quick") else cls(**settings)
+        """:meth:`quick_budget` when ``settings`` ask for ``quick``, else the defaults of the
+        env of ``settings`` (``env_id``; its :class:`EnvDemo` ``settings`` over the field
+        defaults) updated by ``settings``. Use it (not the constructor) for a run in another
+        env than Indoor-v0, so that the fix's stage and the budget are that env's."""
+        if settings.get("quick"):
+            return cls.quick_budget(**settings)
+        return cls(**{**_env_settings(settings), **settings})
 
     @property
     def seed(self) -> int:
@@ -330,6 +431,12 @@ class DemoConfig(EpisodeCaps):
             )
 
 
+def _env_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """The :class:`EnvDemo` defaults of the env ``settings`` name (default Indoor-v0)."""
+    env_id = settings.get("env_id", DemoConfig.__dataclass_fields__["env_id"].default)
+    return dict(env_demo(str(env_id)).settings)
+
+
 def spec_path(spec: str) -> Path | None:
     """The property file ``spec``: as given, else the shipped ``specs/`` file of that name
     (``specs/indoor-safety.toml`` is found from a source checkout and from an installed wheel);
@@ -368,6 +475,7 @@ class DemoRun:
     command: str = ""
     verbose: bool = True
     scenarios: list[str] = field(default_factory=list)
+    env_demo: EnvDemo = field(default_factory=EnvDemo)
     expert: Any = None
     expert_info: dict[str, Any] = field(default_factory=dict)
     distillers: dict[str, Any] = field(default_factory=dict)
@@ -378,6 +486,7 @@ class DemoRun:
     make_env: Any = None
     actions: Any = None
     fix: Any = None
+    fix_kind: str | None = None
     fix_plan: dict[str, Any] = field(default_factory=dict)
     verification: dict[str, Any] = field(default_factory=dict)
     fix_trajectories: dict[str, Any] = field(default_factory=dict)
@@ -523,6 +632,17 @@ def distil_msviper(run: DemoRun) -> None:
 
 
 def detect_and_fix(run: DemoRun) -> None:
+    """The env's fix (:attr:`EnvDemo.fix`, one of :data:`FIX_STEPS`) on the MSVIPER tree in
+    ``fix_scenario``: :func:`fix_freezing` (Indoor, FindFollow) or :func:`fix_vibration`
+    (Terrain); nothing without a fix or a stage."""
+    kind = run.env_demo.fix
+    if run.config.fix_scenario is None or kind is None:
+        return
+    run.fix_kind = kind
+    FIX_STEPS[kind](run)
+
+
+def fix_freezing(run: DemoRun) -> None:
     """Find the MSVIPER tree's freezing leaves (Algorithm 2, from boxes and the feature layout,
     options from :func:`fix_options`), measure the tree on ``n_fix_detection_episodes``
     detection episodes of ``fix_scenario``, and fix only what is there to fix.
@@ -539,7 +659,6 @@ def detect_and_fix(run: DemoRun) -> None:
     from msviper_gym.evaluation import evaluate
     from msviper_gym.fixes import detect_tree, fix_tree
     from msviper_gym.policy import TreePolicy
-    from msviper_gym.report import record_trajectory
 
     c = run.config
     if c.fix_scenario is None:
@@ -608,10 +727,127 @@ def detect_and_fix(run: DemoRun) -> None:
         ).episodes
         frozen = [e["seed"] for e in episodes if e["freezing"]]
         seed = frozen[0] if frozen else eval_start
+    _draw_fix(run, base, seed, "freezing")
+    before, after = report.before or {}, report.after or {}
+    run.log(
+        f"freezing fix in {c.fix_scenario}: {len(report.findings.items)} leaves found, N+ "
+        f"{mod.n_plus} of {mod.n1}; freezing {_pct(before.get('freezing_rate'))} → "
+        f"{_pct(after.get('freezing_rate'))}, success {_pct(before.get('success_rate'))} → "
+        f"{_pct(after.get('success_rate'))}"
+    )
+
+
+def fix_vibration(run: DemoRun) -> None:
+    """Lower the MSVIPER tree's vibration V_b with the vibration-space fix (Algorithms 8, 9),
+    its options chosen as Table III chooses them (:mod:`msviper_gym.experiments.table3`), on
+    detection episodes only.
+
+    Every candidate of Table III's grid (:func:`~msviper_gym.experiments.table3.vibration_grid`
+    over its default thresholds V, each with both mappings) is applied to a copy of the tree
+    and measured on ``n_fix_detection_episodes`` detection episodes of ``fix_scenario``; among
+    those that change a node and lose at most Table III's ``max_success_drop`` of success the
+    lowest V_b wins (:func:`~msviper_gym.experiments.table2.select_candidate`). The fix is
+    applied only when that candidate's V_b is below the tree's own on the same episodes (or
+    with ``fix_always``); then V_b, success and the rest are measured before and after on the
+    next ``n_fix_episodes`` held-out episodes, and the first of them is drawn for both trees
+    with V_b along the path."""
+    from msviper_gym.evaluation import measure_episodes
+    from msviper_gym.experiments.table2 import select_candidate
+    from msviper_gym.experiments.table2.search import try_options
+    from msviper_gym.experiments.table3 import Table3Config, vibration_grid
+    from msviper_gym.fixes import fix_tree
+    from msviper_gym.policy import TreePolicy
+    from msviper_gym.rollouts import probe_env
+
+    c = run.config
+    base = run.policies["msviper"]
+    n_det = c.n_fix_detection_episodes
+    block = fix_seeds(c.seed, n_det + c.n_fix_episodes - 1)
+    start, eval_start = block.start, block.start + n_det
+    detection = list(range(start, start + n_det))
+    info = probe_env(run.make_env, c.fix_scenario, seed=start)
+    table3 = Table3Config()
+
+    def measure(tree: Any) -> dict[str, Any]:
+        return measure_episodes(tree, run.make_env, c.fix_scenario, seeds=detection,
+                                layout=info.layout, env_info=info, max_steps=c.max_steps).summary
+
+    baseline = measure(base.tree)
+    candidates = []
+    for cand in vibration_grid(table3.vibration_thresholds):
+        change = try_options(base.tree, "vibration", run.make_env, c.fix_scenario,
+                             range(start, start + n_det), cand["options"], int(info.n_actions))
+        m = measure(change.tree) if change.n_plus else baseline
+        candidates.append({
+            "options": cand["options"], "n_found": len(change.findings),
+            "n_plus": change.n_plus, "target": m["vibration"], "success": m["success_rate"],
+            "final_success": m["success_rate"],
+        })
+    reference = {"success": baseline["success_rate"], "final_success": baseline["success_rate"]}
+    chosen, kept = select_candidate(candidates, reference, table3.max_success_drop)
+    lowers = chosen is not None and candidates[chosen]["target"] < baseline["vibration"]
+    apply = chosen is not None and (lowers or c.fix_always)
+    run.fix_plan = {
+        "kind": "vibration",
+        "why": run.env_demo.why,
+        "grid": [cand["options"] for cand in candidates],
+        "candidates": candidates,
+        "chosen": chosen,
+        "options": candidates[chosen]["options"] if chosen is not None else None,
+        "kept_success": kept,
+        "max_success_drop": table3.max_success_drop,
+        "detection_seeds": [start, start + n_det - 1],
+        "detection": {k: baseline.get(k) for k in
+                      ("vibration", "success_rate", "collision_rate", "timeout_rate")},
+        "lowers": lowers,
+        "applied": apply,
+    }
+    run.seeds["fix_detection_seeds"] = [start, start + n_det - 1]
+    run.log(
+        f"vibration: the tree's V_b on {n_det} detection episodes of {c.fix_scenario} "
+        f"{baseline['vibration']:.3f}; {len(candidates)} candidates, "
+        + ("none changes a node" if chosen is None else
+           f"chosen {candidates[chosen]['options']} (V_b {candidates[chosen]['target']:.3f}, "
+           f"N+ {candidates[chosen]['n_plus']})")
+        + ("" if apply else "; nothing to fix, the fix is not applied")
+    )
+    if not apply:
+        return
+    options = candidates[chosen]["options"]
+    report = fix_tree(base.tree, "vibration", make_env=run.make_env, scenario=c.fix_scenario,
+                      n_episodes=n_det, seed=start, eval_episodes=c.n_fix_episodes,
+                      eval_seed=eval_start, options=options)
+    run.fix = report
+    mod = report.modification
+    run.seeds["fix_seeds"] = [eval_start, eval_start + c.n_fix_episodes - 1]
+    if mod.n_plus:
+        run.policies["msviper_fixed"] = PolicyEntry(
+            "msviper_fixed",
+            FIXED_LABELS["vibration"],
+            TreePolicy.from_tree(report.tree, base.policy),
+            tree=report.tree,
+            source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the vibration fix",
+        )
+    _draw_fix(run, base, eval_start, "vibration")
+    before, after = report.before or {}, report.after or {}
+    run.log(
+        f"vibration fix in {c.fix_scenario}: N+ {mod.n_plus} of {mod.n1}; V_b "
+        f"{_num(before.get('vibration'))} → {_num(after.get('vibration'))}, success "
+        f"{_pct(before.get('success_rate'))} → {_pct(after.get('success_rate'))}"
+    )
+
+
+def _draw_fix(run: DemoRun, base: PolicyEntry, seed: int, kind: str) -> None:
+    """Record the fix's episode ``seed`` of ``fix_scenario`` for the tree before the fix and,
+    when it edited a node, after (with the env's :attr:`EnvDemo.series` per step)."""
+    from msviper_gym.report import record_trajectory
+
+    c = run.config
     run.seeds["fix_trajectory_seed"] = seed
     policies = {"before": base.policy}
-    if mod.n_plus:
+    if "msviper_fixed" in run.policies:
         policies["after"] = run.policies["msviper_fixed"].policy
+    series = run.env_demo.series
     for key, policy in policies.items():
         run.fix_trajectories[key] = record_trajectory(
             policy,
@@ -622,14 +858,8 @@ def detect_and_fix(run: DemoRun) -> None:
             max_steps=c.max_steps,
             render_size=c.render_size,
             env_kwargs=run.env_kwargs or None,
+            info_keys=(series,) if series else (),
         )
-    before, after = report.before or {}, report.after or {}
-    run.log(
-        f"freezing fix in {c.fix_scenario}: {len(report.findings.items)} leaves found, N+ "
-        f"{mod.n_plus} of {mod.n1}; freezing {_pct(before.get('freezing_rate'))} → "
-        f"{_pct(after.get('freezing_rate'))}, success {_pct(before.get('success_rate'))} → "
-        f"{_pct(after.get('success_rate'))}"
-    )
 
 
 def _detector_options(options: dict[str, Any]) -> dict[str, Any]:
@@ -742,11 +972,12 @@ def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _:
         test_disjoint_from_training_and_selection=True,
     )
     parts = len(run.policies) * len(run.test_stages)
+    series = run.env_demo.series
     with RolloutEngine("inprocess") as engine:
         for name, entry in run.policies.items():
             run.evaluations[name] = {}
             for stage in run.test_stages:
-                run.evaluations[name][stage] = evaluate(
+                ev = run.evaluations[name][stage] = evaluate(
                     entry.policy,
                     run.make_env,
                     stage,
@@ -754,7 +985,10 @@ def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _:
                     c.test_seed,
                     max_steps=c.max_steps,
                     engine=engine,
+                    **({"info_keys": (series,)} if series else {}),
                 )
+                if series:  # its mean over every step of every test episode
+                    ev.summary[series] = _step_mean(ev, series)
                 advance(1.0 / parts)
     for name in run.policies:
         s = run.summary(name)
@@ -762,7 +996,18 @@ def evaluate_policies(run: DemoRun, advance: Callable[[float], None] = lambda _:
             f"{run.policies[name].label} on {run.final_stage}: reward/ts "
             f"{s['reward_per_timestep']:.3f}, success {_pct(s['success_rate'])}, "
             f"collision {_pct(s['collision_rate'])}"
+            + (f", {series} {_num(s.get(series))}" if series else "")
         )
+
+
+def _step_mean(result: Any, key: str) -> float | None:
+    """The mean of the per-step ``info[key]`` over every step of every episode of ``result``
+    (``None`` when no step reported it)."""
+    import numpy as np
+
+    values = [float(v) for ep in result.recordings for v in ep.extra.get("info", {}).get(key, [])
+              if v is not None]
+    return float(np.mean(values)) if values else None
 
 
 def record_trajectories(run: DemoRun, advance: Callable[[float], None] = lambda _: None) -> None:
@@ -770,6 +1015,7 @@ def record_trajectories(run: DemoRun, advance: Callable[[float], None] = lambda 
     from msviper_gym.report import record_trajectory
 
     c = run.config
+    series = run.env_demo.series
     for name, entry in run.policies.items():
         run.trajectories[name] = record_trajectory(
             entry.policy,
@@ -780,8 +1026,16 @@ def record_trajectories(run: DemoRun, advance: Callable[[float], None] = lambda 
             max_steps=c.max_steps,
             render_size=c.render_size,
             env_kwargs=run.env_kwargs or None,
+            info_keys=(series,) if series else (),
         )
         advance(1.0 / len(run.policies))
+
+
+#: The fix step of each :attr:`EnvDemo.fix` (what :func:`detect_and_fix` runs).
+FIX_STEPS: dict[str, Callable[[DemoRun], None]] = {
+    "freezing": fix_freezing,
+    "vibration": fix_vibration,
+}
 
 
 @dataclass(frozen=True)
@@ -839,16 +1093,32 @@ def prepare(
     from msviper_gym.report import prepare_output_dir
 
     config.validate()
-    expert_path = resolve_expert_path(config.expert, expert, error=DemoError)
+    expert_path = resolve_expert_path(config.expert, expert, error=DemoError,
+                                      env_id=config.env_id)
     scenarios = resolve_curriculum(config.env_id, config.curriculum, error=DemoError)
+    _check_fix_scenario(config)
     out = prepare_output_dir(config.out, prefix="demo")
     run = DemoRun(config=config, out=out, expert_path=expert_path, command=command, verbose=verbose)
     run.scenarios = scenarios
+    run.env_demo = env_demo(config.env_id)
     if expert is not None:
         from msviper_gym.experts import as_expert
 
         run.expert = as_expert(expert)
     return run
+
+
+def _check_fix_scenario(config: DemoConfig) -> None:
+    """The fix's stage must be a scenario of the env (checked before any work)."""
+    from msviper_gym.errors import unknown_name_message
+    from msviper_gym.registration import scenario_set
+
+    if config.fix_scenario is None or env_demo(config.env_id).fix is None:
+        return
+    names = list(getattr(scenario_set(config.env_id), "names", None) or ())
+    if names and config.fix_scenario not in names:
+        raise DemoError(unknown_name_message(
+            "fix_scenario", config.fix_scenario, names, context=f"of {config.env_id}"))
 
 
 def run_demo(
@@ -925,6 +1195,12 @@ def _pct(value: float | None) -> str:
     from msviper_gym.report import fmt
 
     return fmt(value, "percent")
+
+
+def _num(value: float | None) -> str:
+    from msviper_gym.report import fmt
+
+    return fmt(value)
 
 
 def _duration(seconds: float) -> str:

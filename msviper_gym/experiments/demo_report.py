@@ -23,7 +23,7 @@ from msviper_gym._provenance import package_versions as _versions
 if TYPE_CHECKING:
     from msviper_gym.experiments.demo import DemoRun, PolicyEntry
 
-__all__ = ["LABELS", "metrics_document", "write_report"]
+__all__ = ["FIXED_LABELS", "LABELS", "metrics_document", "write_report"]
 
 
 #: Display names of the policies the demo makes.
@@ -32,6 +32,12 @@ LABELS = {
     "ssviper": "SSVIPER",
     "msviper": "MSVIPER",
     "msviper_fixed": "MSVIPER, freezing fixed",
+}
+
+#: Display name of the fixed MSVIPER tree, by the fix that edited it.
+FIXED_LABELS = {
+    "freezing": LABELS["msviper_fixed"],
+    "vibration": "MSVIPER, vibration fixed",
 }
 
 
@@ -100,7 +106,7 @@ def write_report(run: DemoRun) -> None:
         files["trajectory data"] = _rel(
             report.write_json(
                 out / "trajectories" / "trajectories.json",
-                {k: {**t.summary(), "path": t.poses[:, :2]} for k, t in run.trajectories.items()},
+                {k: _trajectory_data(t) for k, t in run.trajectories.items()},
             ),
             out,
         )
@@ -109,12 +115,14 @@ def write_report(run: DemoRun) -> None:
     if run.fix is not None:
         from msviper_gym.tree.export import export_graphviz
 
+        kind = run.fix_kind or "freezing"
+        env = _env_demo(run)
         fix_dir = out / "fix"
         files["fix report"] = _rel(
-            report.write_json(fix_dir / "freezing.json", run.fix.to_dict()), out
+            report.write_json(fix_dir / f"{kind}.json", run.fix.to_dict()), out
         )
-        report.write_text(fix_dir / "freezing.md", run.fix.to_markdown())
-        files["fix report text"] = _rel(fix_dir / "freezing.md", out)
+        report.write_text(fix_dir / f"{kind}.md", run.fix.to_markdown())
+        files["fix report text"] = _rel(fix_dir / f"{kind}.md", out)
         edited = run.fix.modification.diff.nodes
         report.write_text(
             fix_dir / "msviper_fixed.dot", export_graphviz(run.fix.tree, highlight=edited)
@@ -129,7 +137,15 @@ def write_report(run: DemoRun) -> None:
                 report.plot_trajectories(
                     {t.policy: t for t in run.fix_trajectories.values()},
                     fix_dir / "before_after.png",
+                    **_series_options(env),
                 ),
+                out,
+            )
+        if env.series is not None and run.fix_trajectories:
+            files["fix trajectory data"] = _rel(
+                report.write_json(fix_dir / "trajectories.json",
+                                  {k: _trajectory_data(t) for k, t in
+                                   run.fix_trajectories.items()}),
                 out,
             )
     # the verification: the witness, the repaired tree, both verifications
@@ -198,6 +214,32 @@ def _curve_rows(distillers: Mapping[str, Any]) -> list[list[Any]]:
     return rows
 
 
+def _env_demo(run: DemoRun) -> Any:
+    """What the demo does in the run's env (``run.env_demo``, an ``EnvDemo``)."""
+    return run.env_demo
+
+
+def _series_options(env: Any) -> dict[str, Any]:
+    """``plot_trajectories`` options of the env's :class:`EnvDemo` (none for Indoor)."""
+    out: dict[str, Any] = {}
+    if env.series is not None:
+        out.update(series=env.series, series_label=env.series_label)
+    if env.crop is not None:
+        out["crop"] = env.crop
+    return out
+
+
+def _trajectory_data(traj: Any) -> dict[str, Any]:
+    """A trajectory for ``trajectories.json``: its summary, the robot's path and, where the
+    env gives them, the followed person's path and the per-step series."""
+    data = {**traj.summary(), "path": traj.poses[:, :2]}
+    if traj.target_path is not None:
+        data["person_path"] = traj.target_path
+    for key, values in traj.series.items():
+        data[key] = values
+    return data
+
+
 def _rel(path: Path, root: Path) -> str:
     return path.relative_to(root).as_posix()
 
@@ -250,6 +292,7 @@ def metrics_document(run: DemoRun) -> dict[str, Any]:
         "distillation": distillation,
         "trajectories": {k: t.summary() for k, t in run.trajectories.items()},
         "env_kwargs": run.env_kwargs,
+        "fix_kind": run.fix_kind,
         "fix_plan": run.fix_plan,
         "verification": verification_document(run) if run.verification else None,
         "files": run.files,
@@ -284,7 +327,6 @@ def verification_document(run: DemoRun) -> dict[str, Any]:
 
 def _readme(run: DemoRun) -> str:
     """README.md: the results table first, then the pictures, the trees and every setting."""
-    from msviper_gym.experiments.table1 import PAPER_TABLE1
     from msviper_gym.report import fmt, markdown_table
     from msviper_gym.tree.export import export_text
 
@@ -325,6 +367,7 @@ def _readme(run: DemoRun) -> str:
         f"## Results on the final stage (`{final}`, {c.n_test_episodes} test episodes)",
         "",
     ]
+    env = _env_demo(run)
     headers = [
         "policy",
         "reward/ts (test)",
@@ -335,6 +378,8 @@ def _readme(run: DemoRun) -> str:
         "collision",
         "timeout",
     ]
+    if env.series is not None:
+        headers.append(env.series_label or env.series)
     rows = []
     ours: dict[str, dict[str, Any]] = {}
     for name, entry in run.policies.items():
@@ -356,6 +401,7 @@ def _readme(run: DemoRun) -> str:
                 fmt(s["success_rate"], "percent"),
                 fmt(s["collision_rate"], "percent"),
                 fmt(s["timeout_rate"], "percent"),
+                *([fmt(s.get(env.series))] if env.series is not None else []),
             ]
         )
     lines.append(markdown_table(headers, rows))
@@ -369,25 +415,34 @@ def _readme(run: DemoRun) -> str:
             if c.max_steps
             else ""
         )
-    )
-    lines += ["", "What these numbers show (computed from the table above):", ""]
-    lines += [f"- {text}" for text in _findings(ours)]
-    lines += ["", "The paper's Table I (obstacle avoidance), for reference:", ""]
-    lines.append(
-        markdown_table(
-            ["policy", "reward/ts (test)", "nodes", "depth", "runtime (s)"],
-            [
-                [
-                    LABELS.get(k, k),
-                    fmt(v["reward_per_timestep"], digits=2),
-                    fmt(v["nodes"], "int"),
-                    fmt(v["depth"], "int"),
-                    fmt(v["episode_time"], digits=2),
-                ]
-                for k, v in PAPER_TABLE1.items()
-            ],
+        + (
+            f" {env.series_label or env.series}: `info[{env.series!r}]` averaged over every "
+            "step of every test episode."
+            if env.series is not None
+            else ""
         )
     )
+    paper = _paper_table1(c.env_id)
+    lines += ["", "What these numbers show (computed from the table above):", ""]
+    lines += [f"- {text}" for text in _findings(ours, paper)]
+    if paper is not None:
+        name, rows_ = paper
+        lines += ["", f"The paper's Table I ({name}), for reference:", ""]
+        lines.append(
+            markdown_table(
+                ["policy", "reward/ts (test)", "nodes", "depth", "runtime (s)"],
+                [
+                    [
+                        LABELS.get(k, k),
+                        fmt(v["reward_per_timestep"], digits=2),
+                        fmt(v["nodes"], "int"),
+                        fmt(v["depth"], "int"),
+                        fmt(v["episode_time"], digits=2),
+                    ]
+                    for k, v in rows_.items()
+                ],
+            )
+        )
     if len(run.test_stages) > 1:
         lines += [
             "",
@@ -407,7 +462,7 @@ def _readme(run: DemoRun) -> str:
             stage_rows.append(cells)
         lines.append(markdown_table(["policy", *[f"`{s}`" for s in run.test_stages]], stage_rows))
     if run.fix_plan:
-        lines += _fix_section(run)
+        lines += (_vibration_section(run) if run.fix_kind == "vibration" else _fix_section(run))
     if run.verification:
         lines += _verify_section(run)
     if "plot learning curves" in run.files:
@@ -431,7 +486,7 @@ def _readme(run: DemoRun) -> str:
             "",
             "Every policy from the same start in the same world (test episode 0). The "
             "background is the env's own rendering at the start; the line is the robot's "
-            "path, orange lines are the pedestrians' tracks; the end marker is a star "
+            "path, " + _tracks_text(run) + "; the end marker is a star "
             "(goal reached), a cross (collision) or a square (timeout).",
             "",
             f"![all policies]({run.files['trajectories compared']})",
@@ -557,6 +612,7 @@ _FILE_TEXT = {
     "episodes": "every test episode of every policy on every stage (JSON)",
     "metrics": "every setting, seed, history and measure of the run (JSON)",
     "report": "this report",
+    "fix trajectory data": "the fix's two episodes: paths and the per-step series (JSON)",
     "verify witness": "the witness of the violated property, as the robot sees it (picture)",
     "verify results": "both verifications, the witness, the repair's edits, the measures (JSON)",
 }
@@ -657,6 +713,113 @@ def _fix_section(run: DemoRun) -> list[str]:
     return lines
 
 
+def _tracks_text(run: DemoRun) -> str:
+    """What the trajectory pictures draw besides the robot's path, from what the env gave."""
+    trajs = list(run.trajectories.values())
+    if any(t.target_path is not None for t in trajs):
+        return ("the dashed red line is the person's path in the first policy's episode "
+                "(ring: start, disc: end), orange lines are the other walkers' tracks")
+    if any(t.heights is not None for t in trajs):
+        return "the thin lines are the terrain's height contours"
+    return "orange lines are the pedestrians' tracks"
+
+
+def _vibration_section(run: DemoRun) -> list[str]:
+    """README lines of the detect-and-fix step in an env whose fix is vibration (Terrain)."""
+    from msviper_gym.report import fmt, markdown_table
+
+    c, fix, plan = run.config, run.fix, run.fix_plan
+    env = _env_demo(run)
+    label = env.series_label or "V_b"
+    det = plan["detection"]
+    d0, d1 = plan["detection_seeds"]
+    lines = [
+        "",
+        f"## Detect and fix: vibration in `{c.fix_scenario}`",
+        "",
+        f"In `{c.env_id}` the fix is the vibration-space fix (Algorithms 8, 9): {plan['why']}. "
+        f"Measured first on {c.n_fix_detection_episodes} detection episodes of "
+        f"`{c.fix_scenario}` (seeds {d0}–{d1}), the MSVIPER tree's {label} is "
+        f"**{fmt(det['vibration'])}** (the mean over every step of "
+        "Σ_k 0.9^k (|ω_roll| + |ω_pitch|), k = 0..3), success "
+        f"{fmt(det['success_rate'], 'percent')}. Its options are chosen as Table III chooses "
+        f"them (`msviper experiment table3`), on these detection episodes only: each of the "
+        f"{len(plan['candidates'])} candidates (threshold V × mapping) is applied to a copy of "
+        "the tree and measured there; among those that change a node and lose at most "
+        f"{fmt(plan['max_success_drop'], 'percent')} of success the lowest {label} wins:",
+        "",
+    ]
+    rows = [
+        [f"`{cand['options']}`", fmt(cand["n_found"], "int"), fmt(cand["n_plus"], "int"),
+         fmt(cand["target"]), fmt(cand["success"], "percent"),
+         "**yes**" if k == plan["chosen"] else ""]
+        for k, cand in enumerate(plan["candidates"])
+    ]
+    lines.append(markdown_table(
+        ["options", "nodes flagged", "N+", f"{label} (detection)", "success (detection)",
+         "chosen"],
+        rows))
+    if fix is None:
+        reason = ("no candidate changes a node" if plan["chosen"] is None else
+                  f"the chosen candidate does not lower {label} on the detection episodes")
+        lines += ["", f"**Nothing to fix: the fix is not applied** ({reason}; `--fix-always` "
+                  "applies the chosen candidate anyway)."]
+        return lines
+    mod = fix.modification
+    before, after = fix.before or {}, fix.after or {}
+    lines += [
+        "",
+        ("The chosen candidate lowers it there, so the fix is applied: " if plan["lowers"] else
+         "The fix is applied because of `--fix-always`: ")
+        + f"N+ = {mod.n_plus} of N1 = {mod.n1} nodes (N2 = {mod.n2}), without retraining. "
+        f"Measured on {c.n_fix_episodes} held-out `{c.fix_scenario}` episodes (seeds "
+        f"{fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
+        "",
+    ]
+    rows = []
+    for key, name, kind in (
+        ("vibration", label, "float"),
+        ("success_rate", "success", "percent"),
+        ("collision_rate", "collision / flipped", "percent"),
+        ("timeout_rate", "timeout", "percent"),
+        ("mean_length", "steps per episode", "float"),
+        ("reward_per_timestep", "reward/ts", "float"),
+    ):
+        rows.append([name, fmt(before.get(key), kind), fmt(after.get(key), kind)])
+    lines.append(markdown_table(["metric", "before", "after"], rows))
+    lines += [
+        "",
+        f"e_O = {fmt(fix.e_o, 'float', 4)}, e_R = {fmt(fix.e_r)}"
+        + (f" ({fix.efficiency_note})" if fix.efficiency_note else "")
+        + ". The paper's Table III: V_b 0.53 → 0.48 with N+ = 1 on a 17-node tree.",
+        "",
+    ]
+    if "msviper_fixed" in run.policies:
+        lines.append(
+            "The fixed tree is also tested on every curriculum stage above (row "
+            f'"{run.policies["msviper_fixed"].label}").'
+        )
+    links = [f"[`{run.files[key]}`]({run.files[key]})" for key in sorted(run.files)
+             if key.startswith("fix ")]
+    lines += ["", "Files: " + ", ".join(links) + " (the edited tree's DOT highlights the "
+              "edited nodes)."]
+    if "fix trajectories compared" in run.files:
+        seed = run.seeds.get("fix_trajectory_seed")
+        means = {k: t.series.get(env.series) for k, t in run.fix_trajectories.items()}
+        text = ", ".join(f"{k} {fmt(float(v.mean()) if v is not None and len(v) else None)}"
+                         for k, v in means.items())
+        lines += [
+            "",
+            f"The first held-out `{c.fix_scenario}` episode (seed {seed}) before and after the "
+            "fix, on the terrain (the env's shaded heightmap with height contours; the red "
+            f"disc is the goal), and {label} along each path below (its mean over the "
+            f"episode: {text}):",
+            "",
+            f"![before and after the fix]({run.files['fix trajectories compared']})",
+        ]
+    return lines
+
+
 def _verify_section(run: DemoRun) -> list[str]:
     """README lines of the verify-and-repair step."""
     from msviper_gym.report import fmt, markdown_table
@@ -738,26 +901,40 @@ def _status_table(before: Any, after: Any) -> str:
     return markdown_table(headers, rows, align=["l"] * len(headers))
 
 
-def _findings(ours: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def _paper_table1(env_id: str) -> tuple[str, Mapping[str, Mapping[str, Any]]] | None:
+    """The paper's Table I rows for ``env_id`` (its environment's name and the rows), ``None``
+    for an env the paper's Table I has no row for."""
+    from msviper_gym.experiments.table1 import paper_row
+
+    row = paper_row(env_id.rpartition(":")[2])
+    return (row.environment.lower(), row.rows) if row is not None else None
+
+
+def _findings(
+    ours: Mapping[str, Mapping[str, Any]],
+    paper: tuple[str, Mapping[str, Mapping[str, Any]]] | None = None,
+) -> list[str]:
     """Plain statements of one demo run's table (computed, whatever they say), beside the
-    paper's Table I."""
+    paper's Table I rows ``paper`` (:func:`_paper_table1`) where it has them."""
     from msviper_gym.experiments.table1 import LABELS as T1_LABELS
-    from msviper_gym.experiments.table1 import PAPER_TABLE1
 
     out: list[str] = []
+    rows = paper[1] if paper is not None else None
     ex = ours.get("expert", {}).get("reward_per_timestep")
-    p_ex = PAPER_TABLE1["expert"]["reward_per_timestep"]
     for name in ("msviper", "ssviper"):
         mine = ours.get(name)
         if not mine or ex is None:
             continue
         r = mine["reward_per_timestep"]
-        p = PAPER_TABLE1[name]["reward_per_timestep"]
         share = f"{r / ex:.0%} of the expert's" if ex > 0 and r >= 0 else f"{r - ex:+.3f} vs the expert"
+        theirs = ""
+        if rows is not None and name in rows:
+            p, p_ex = rows[name]["reward_per_timestep"], rows["expert"]["reward_per_timestep"]
+            theirs = (f" (the paper: {p / p_ex:.0%} of its expert, "
+                      f"{rows[name]['nodes']:.0f} nodes)")
         out.append(
             f"{T1_LABELS[name]}'s reward/ts is {r:.3f}, {share} ({ex:.3f}), with "
-            f"{mine['nodes']} nodes (the paper: {p / p_ex:.0%} of its expert, "
-            f"{PAPER_TABLE1[name]['nodes']:.0f} nodes)."
+            f"{mine['nodes']} nodes{theirs}."
         )
     ms, ss = ours.get("msviper"), ours.get("ssviper")
     if ms and ss:
