@@ -92,6 +92,10 @@ class HighwayConfig(RunSpec):
     budget:
         Expert-labelled trajectories of each distillation, every method the same (MSVIPER
         spends ``budget / |E|`` per stage: N = budget / (M x |E|) iterations of M).
+
+    The defaults (24 trajectories of M = 3, n_cv = 2, 10 test episodes per scenario, 32
+    leaves) are sized for highway-env's speed on a busy 2-core machine (a few to ~15 env steps
+    per second per process): a seed of all seven trees is ~600 episodes.
     max_leaves:
         The capacity of every tree, in leaves.
     methods:
@@ -116,18 +120,18 @@ class HighwayConfig(RunSpec):
         None, "iterations per stage N, replacing the budget (default: budget / (M x |E|))",
         check="positive_int_or_none", parse=positive_int, metavar="N")
     n_trajectories: int = setting(
-        5, "expert-labelled trajectories per iteration M (default 5)", check="positive_int",
+        3, "expert-labelled trajectories per iteration M (default 3)", check="positive_int",
         parse=positive_int, flag="--trajectories", metavar="M")
     budget: int | None = setting(
-        40, "expert-labelled trajectories per distillation (default 40)",
+        24, "expert-labelled trajectories per distillation (default 24)",
         check="positive_int_or_none", parse=positive_int, metavar="B")
     sample_size: int = setting(5_000, "samples per tree n_s (default 5000)",
                                check="positive_int", parse=positive_int, metavar="NS")
     n_eval_episodes: int = setting(
-        4, "selection trials per candidate tree n_cv (default 4)", check="positive_int",
+        2, "selection trials per candidate tree n_cv (default 2)", check="positive_int",
         parse=positive_int, flag="--eval-episodes", metavar="K")
     n_test_episodes: int = setting(
-        20, "held-out test episodes per policy and scenario (default 20)",
+        10, "held-out test episodes per policy and scenario (default 10)",
         check="positive_int", parse=positive_int, flag="--test-episodes", metavar="T")
     max_leaves: int = setting(32, "capacity of every tree in leaves (default 32)",
                               check="positive_int", parse=positive_int, metavar="L")
@@ -178,6 +182,9 @@ class HighwayResult:
     finished_seeds: list[int] = field(default_factory=list)
     wall_time: float = 0.0
     command: str = ""
+    #: The report folders a merged result came from (:func:`~msviper_gym.experiments.
+    #: highway_report.merge_reports`); empty for one run.
+    sources: list[str] = field(default_factory=list)
 
 
 def method_names(methods: Sequence[str], curriculum: Sequence[str]) -> list[str]:

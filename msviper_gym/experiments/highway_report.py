@@ -4,7 +4,10 @@
   per timestep, collision rate and mean speed (and over the four scenarios' mean, ``"all"``);
 * :func:`cross_failures`: per tree and scenario, in how many seeds the tree fails there
   (:func:`~msviper_gym.experiments.highway.fails` against the expert on the same seeds);
-* :func:`write_report`: both files, rewritten after every finished (seed, method).
+* :func:`write_report`: both files, rewritten after every finished (seed, method);
+* :func:`merge_reports`: one report from runs of the same settings on different seeds (each
+  seed's numbers depend only on the seed, so seeds may run in separate processes side by side):
+  ``python -m msviper_gym.experiments.highway_report --out reports/highway RUN_DIR ...``.
 """
 
 from __future__ import annotations
@@ -25,7 +28,8 @@ from msviper_gym.report import (
     write_text,
 )
 
-__all__ = ["MEASURES", "aggregate", "cross_failures", "write_report"]
+__all__ = ["MEASURES", "aggregate", "cross_failures", "load_result", "merge_reports",
+           "write_report"]
 
 #: The measures of every table: key, heading, cell kind, bounds of its interval.
 MEASURES: tuple[tuple[str, str, str, tuple[float, float] | None], ...] = (
@@ -166,6 +170,7 @@ def write_report(result: Any, *, expert_path: Path, env_file: str) -> None:
         "aggregate": result.aggregate,
         "failures": result.failures,
         "wall_seconds": round(result.wall_time, 1),
+        "sources": result.sources,
     }, indent=None)
     unfinished = [s for s in cfg.seeds if s not in done]
     status = (f"All {len(done)} seeds finished." if not unfinished else
@@ -181,8 +186,14 @@ def write_report(result: Any, *, expert_path: Path, env_file: str) -> None:
         result.command or "msviper experiment highway",
         "```",
         "",
-        status + f" Wall time {result.wall_time / 60:.1f} min.",
+        status + f" Wall time {result.wall_time / 60:.1f} min"
+        + (" (the longest of the merged runs, which ran side by side)." if result.sources
+           else "."),
         "",
+        *([f"Merged from {len(result.sources)} runs of the same settings on different seeds "
+           f"({', '.join(f'`{s}`' for s in result.sources)}; one command per run above): a "
+           "seed's numbers depend only on the seed, not on the run it is in.", ""]
+          if result.sources else []),
         f"Expert `{display_path(expert_path)}`, scenario file `{display_path(env_file)}`, "
         f"curriculum E = {', '.join(result.curriculum)} (the final stage, `{result.hardest}`, is "
         "the one SSVIPER, VIPER and BC are trained on). Every method at the same capacity "
@@ -210,3 +221,96 @@ def write_report(result: Any, *, expert_path: Path, env_file: str) -> None:
                   "## Per seed (reward/ts / collision / speed per scenario)", "",
                   _per_seed_table(result)]
     write_text(result.out / "README.md", "\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------- merging runs
+def load_result(folder: str | Path) -> tuple[Any, dict[str, Any]]:
+    """A finished or cut-short run's :class:`~msviper_gym.experiments.highway.HighwayResult`
+    read back from its ``results.json``, and the file's data."""
+    import json
+
+    from msviper_gym.experiments.highway import HighwayConfig, HighwayError, HighwayResult
+
+    path = Path(folder) / "results.json"
+    if not path.is_file():
+        raise HighwayError(f"{path} does not exist; expected the folder of a highway run")
+    data = json.loads(path.read_text(encoding="utf-8"))
+    settings = {k: tuple(v) if isinstance(v, list) else v for k, v in data["config"].items()}
+    result = HighwayResult(
+        config=HighwayConfig(**settings), out=Path(folder), curriculum=list(data["curriculum"]),
+        hardest=data["hardest"], command=data["command"],
+        per_seed={int(s): v for s, v in data["per_seed"].items()},
+        trees={int(s): v for s, v in data["trees"].items()},
+        finished_seeds=[int(s) for s in data["finished_seeds"]],
+        wall_time=float(data["wall_seconds"]))
+    return result, data
+
+
+def merge_reports(out: str | Path, folders: list[str | Path]) -> Any:
+    """One report in ``out`` from the runs in ``folders``: the same settings but their seeds
+    and report folder (else a one-line error naming the first difference); each seed taken
+    from the first run that finished it (a seed no run finished, from the first run that has
+    it). The trees are copied into ``out/trees``; the README lists every run's command."""
+    import dataclasses
+    import shutil
+
+    from msviper_gym.experiments.highway import HighwayError, HighwayResult
+
+    runs = [load_result(f) for f in folders]
+    if not runs:
+        raise HighwayError("merge needs at least one run folder")
+    first, data = runs[0]
+    ignore = {"seeds", "out", "overwrite"}
+    for other, _ in runs[1:]:
+        for f in dataclasses.fields(first.config):
+            if f.name not in ignore and getattr(other.config, f.name) != getattr(first.config, f.name):
+                raise HighwayError(
+                    f"{other.out}: {f.name} = {getattr(other.config, f.name)!r}, but "
+                    f"{first.out} has {getattr(first.config, f.name)!r}; only runs of the same "
+                    "settings merge")
+    owner: dict[int, HighwayResult] = {}
+    for run, _ in runs:
+        for seed in run.per_seed:
+            if seed not in owner or (seed in run.finished_seeds
+                                     and seed not in owner[seed].finished_seeds):
+                owner[seed] = run
+    seeds = sorted(owner)
+    config = dataclasses.replace(first.config, seeds=tuple(seeds), out=str(out))
+    merged = HighwayResult(
+        config=config, out=Path(out), curriculum=first.curriculum, hardest=first.hardest,
+        command="\n".join(dict.fromkeys(run.command for run, _ in runs)),
+        per_seed={s: owner[s].per_seed[s] for s in seeds},
+        trees={s: owner[s].trees.get(s, {}) for s in seeds},
+        finished_seeds=[s for s in seeds if s in owner[s].finished_seeds],
+        wall_time=max(run.wall_time for run, _ in runs),
+        sources=[display_path(run.out) for run, _ in runs])
+    trees = merged.out / "trees"
+    trees.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        source = owner[seed].out / "trees"
+        if source.resolve() != trees.resolve():
+            for f in source.glob(f"seed{seed}-*"):
+                shutil.copy2(f, trees / f.name)
+    merged.aggregate = aggregate(merged)
+    merged.failures = cross_failures(merged)
+    write_report(merged, expert_path=Path(data["expert"]), env_file=data["env_file"])
+    return merged
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m msviper_gym.experiments.highway_report --out DIR RUN_DIR [RUN_DIR ...]``:
+    merge highway runs of different seeds into one report."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m msviper_gym.experiments.highway_report",
+                                     description=main.__doc__)
+    parser.add_argument("--out", required=True)
+    parser.add_argument("runs", nargs="+")
+    args = parser.parse_args(argv)
+    merged = merge_reports(args.out, args.runs)
+    print(merged.out / "README.md")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 from types import SimpleNamespace
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -36,7 +37,7 @@ class _Road(gym.Env):
 
     observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
     action_space = gym.spaces.Discrete(5)
-    metadata: dict = {"render_modes": []}
+    metadata: ClassVar[dict] = {"render_modes": []}
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -73,7 +74,7 @@ def test_the_shipped_file_is_found_by_name_from_anywhere(tmp_path: Path, monkeyp
     monkeypatch.chdir(tmp_path)
     assert Path(highway_file("envs/highway.toml")).is_file()
     assert Path(highway_file(None)).name == "highway.toml"
-    with pytest.raises(FileNotFoundError, match="highway.toml"):
+    with pytest.raises(FileNotFoundError, match=r"no-such\.toml"):
         highway_file("envs/no-such.toml")
 
 
@@ -218,3 +219,41 @@ def test_unknown_scenario_is_refused(tmp_path: Path) -> None:
     with pytest.raises(MsviperError, match="Did you mean 'merge'"):
         run_highway(HighwayConfig(curriculum=("merg",), out=str(tmp_path / "o")),
                     expert=expert, verbose=False)
+
+
+def test_runs_of_different_seeds_merge_into_one_report(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from msviper_gym.experiments.highway_report import merge_reports
+
+    whole = _synthetic(tmp_path / "whole")
+    runs = []
+    for seed in (0, 1):
+        part = _synthetic(tmp_path / f"run{seed}")
+        part.config = replace(part.config, seeds=(seed,), out=str(part.out))
+        part.command = f"msviper experiment highway --seeds {seed}"
+        part.per_seed = {seed: part.per_seed[seed]}
+        part.trees = {seed: part.trees[seed]}
+        part.finished_seeds = [seed]
+        part.aggregate, part.failures = aggregate(part), cross_failures(part)
+        part.out.mkdir(parents=True)
+        (part.out / "trees").mkdir()
+        (part.out / "trees" / f"seed{seed}-msviper.json").write_text("{}")
+        write_report(part, expert_path=Path("experts/highway/expert.zip"),
+                     env_file="envs/highway.toml")
+        runs.append(part.out)
+    merged = merge_reports(tmp_path / "merged", runs)
+    assert merged.finished_seeds == [0, 1] and merged.config.seeds == (0, 1)
+    assert merged.failures == cross_failures(whole)
+    assert merged.aggregate["msviper"]["b"]["collision_rate"]["mean"] == pytest.approx(0.15)
+    readme = (tmp_path / "merged" / "README.md").read_text()
+    assert "--seeds 0\nmsviper experiment highway --seeds 1" in readme
+    assert "Merged from 2 runs" in readme and "All 2 seeds finished" in readme
+    assert sorted(p.name for p in (tmp_path / "merged" / "trees").iterdir()) == [
+        "seed0-msviper.json", "seed1-msviper.json"]
+    other = _synthetic(tmp_path / "other")
+    other.config = replace(other.config, max_leaves=64)
+    other.out.mkdir()
+    write_report(other, expert_path=Path("e.zip"), env_file="envs/highway.toml")
+    with pytest.raises(HighwayError, match="max_leaves = 64"):
+        merge_reports(tmp_path / "m2", [runs[0], other.out])
