@@ -8,7 +8,8 @@
     msviper experiment table2 [--seeds 0,1,2] [--rows freezing,oscillation] [...]
     msviper experiment NAME --help                  # every option of an experiment
 
-``demo`` distils the expert (default: the shipped Indoor expert) with SSVIPER and MSVIPER, tests
+``demo`` distils the expert (default: the shipped expert of ``--env``, Indoor's by default) with
+SSVIPER and MSVIPER, tests
 the expert and both trees on held-out seeds and writes a report directory (default
 ``reports/demo-<timestamp>``); see :mod:`msviper_gym.experiments.demo`. ``experiment NAME`` runs
 one experiment of the registry (``experiment demo`` is ``demo``). Every report records the
