@@ -15,10 +15,13 @@ import math
 from collections import deque
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+import pybullet
 import pytest
 
 from msviper_gym.envs.terrain import TerrainEnv, load_scenarios
+from msviper_gym.envs.terrain.env import _check_action
 from msviper_gym.envs.terrain.physics import _TERRAIN_GROUP
 
 
@@ -26,8 +29,6 @@ class ReferenceTerrainEnv(TerrainEnv):
     """The step of ``TerrainEnv`` before its speed-up (written plainly, slower)."""
 
     def _ray_heights(self, xy: np.ndarray, top: float, bottom: float) -> np.ndarray:
-        import pybullet
-
         starts = np.column_stack([xy, np.full(len(xy), top)])
         ends = np.column_stack([xy, np.full(len(xy), bottom)])
         hits = pybullet.rayTestBatch(starts.tolist(), ends.tolist(), collisionFilterMask=_TERRAIN_GROUP,
@@ -45,13 +46,16 @@ class ReferenceTerrainEnv(TerrainEnv):
         rel = np.where(np.isfinite(h[1:]), h[1:] - base, -limit)
         return np.clip(rel, -limit, limit)
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._index = {g: self.feature_layout.indices(group=g) for g in ("imu", "attitude", "elevation")}
+
     def _observe(self, state: Any, distance: float, angle: float, prev_action: int) -> np.ndarray:
-        layout = self.feature_layout
-        obs = np.empty(len(layout), dtype=np.float32)
+        obs = np.empty(len(self.feature_layout), dtype=np.float32)
         obs[0], obs[1], obs[2] = distance, angle, prev_action
-        obs[layout.indices(group="imu")] = self._rates.ravel()
-        obs[layout.indices(group="attitude")] = (state.roll, state.pitch)
-        obs[layout.indices(group="elevation")] = self._elevation(state)
+        obs[self._index["imu"]] = self._rates.ravel()
+        obs[self._index["attitude"]] = (state.roll, state.pitch)
+        obs[self._index["elevation"]] = self._elevation(state)
         return np.clip(obs, self._low, self._high)
 
     def _fault(self, state: Any) -> bool:
@@ -80,9 +84,6 @@ class ReferenceTerrainEnv(TerrainEnv):
         return float(np.linalg.norm(window[-1][0] - window[0][0])) < self._term.stuck_distance
 
     def step(self, action: Any) -> Any:
-        import gymnasium as gym
-
-        from msviper_gym.envs.terrain.env import _check_action
 
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
