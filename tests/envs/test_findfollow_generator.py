@@ -142,3 +142,21 @@ def test_route_is_a_loop_through_doors() -> None:
         # walking out and back the same way: the route reads the same backwards from point 0
         if k > 2:
             np.testing.assert_array_equal(route[1:], route[1:][::-1])
+
+
+def test_compiled_hypot_is_cpythons_math_hypot_bit_for_bit() -> None:
+    # The compiled generator measures with py_hypot so that it draws the warehouses the Python
+    # generator drew; the C library's hypot differs from CPython's in the last bit for about
+    # 0.6% of inputs, which would move points and change later decisions.
+    from msviper_gym.envs.findfollow.generator import py_hypot
+
+    rng = np.random.default_rng(3)
+    values = np.concatenate([rng.uniform(-20.0, 20.0, 40_000), rng.uniform(-1e-3, 1e-3, 10_000),
+                             rng.normal(0.0, 1e6, 10_000)])
+    pairs = list(zip(values[::2].tolist(), values[1::2].tolist(), strict=True))
+    special = [0.0, -0.0, 5e-324, -2.2250738585072014e-308, 1e-310, 1.0, 3.0, 4.0, 1e308,
+               math.inf, -math.inf]
+    pairs += [(a, b) for a in special for b in special]
+    for a, b in pairs:
+        assert py_hypot(a, b) == math.hypot(a, b), (a, b)
+    assert math.isnan(py_hypot(math.nan, 1.0)) and py_hypot(math.nan, math.inf) == math.inf

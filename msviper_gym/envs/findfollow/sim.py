@@ -3,8 +3,9 @@
 :class:`FindFollowSimulation` runs ``N`` warehouses on the indoor env's kernels - the
 struct-of-arrays :class:`~msviper_gym.envs.indoor.world.WorldBatch` and its step kernel (the
 robot's arc motion, the social-force crowd of :mod:`msviper_gym.envs.indoor.crowd`, collision
-and the exact lidar of :mod:`msviper_gym.envs.indoor.lidar`) - and adds, in one numba kernel
-per step (:func:`_advance`), what this task needs on top:
+and the exact lidar of :mod:`msviper_gym.envs.indoor.lidar`) - and adds, in the kernel
+:func:`_advance` (run with the world step in one numba call per step, :func:`_step_batch`),
+what this task needs on top:
 
 * the **target detector**: the person (pedestrian 0) is in view when within ``target.range``,
   within ``± fov_deg / 2`` of the heading and not occluded; occlusion is one ray of the lidar's
@@ -27,9 +28,10 @@ so a batch may mix stages and the single env (a batch of one) reproduces the vec
 bit for bit.
 
 The kernels are cached on disk (``cache=True``), and numba checks only a cached kernel's own
-source file: after editing ``msviper_gym/envs/indoor/lidar.py`` in place, delete
-``msviper_gym/envs/findfollow/__pycache__/*.nb[ic]`` too, so that :func:`_advance` (which calls
-its ray cast) is rebuilt.
+source file: after editing ``lidar.py``, ``crowd.py`` or ``world.py`` of
+``msviper_gym/envs/indoor/`` in place, delete ``msviper_gym/envs/findfollow/__pycache__/*.nb[ic]``
+too, so that :func:`_advance` (which calls the ray cast) and :func:`_step_batch` (which calls
+the world kernel) are rebuilt.
 """
 
 from __future__ import annotations

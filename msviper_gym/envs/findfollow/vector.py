@@ -26,8 +26,8 @@ class FindFollowVectorEnv(IndoorVectorEnv):
 
     ## Description
 
-    All warehouses live in one struct-of-arrays world batch and advance in one numba call of
-    the indoor env's world kernel plus one of the find-and-follow kernel per step; only resets
+    All warehouses live in one struct-of-arrays world batch and advance in one numba call per
+    step (the indoor env's world kernel, then the find-and-follow kernel); only resets
     run per world. Resetting, seeding, autoreset and the reset options are those of
     :class:`~msviper_gym.envs.indoor.IndoorVectorEnv` (this class is one, with the
     find-and-follow simulation): sub-env ``i`` owns its random generator, seeded exactly as
