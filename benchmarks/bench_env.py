@@ -59,8 +59,12 @@ def _rss_bytes() -> int:
 
 
 def single_env_rate(steps: int, repeats: int = 3, seed: int = 0, *, env_id: str = ENV_ID,
-                    scenario: str = SCENARIO) -> tuple[list[float], int]:
-    """Steps per second of one features env under random actions, per repeat; resets run."""
+                    scenario: str = SCENARIO,
+                    cpu_rates: list[float] | None = None) -> tuple[list[float], int]:
+    """Steps per second of one features env under random actions, per repeat; resets run.
+
+    With ``cpu_rates`` (a list), the same loops' steps per second of this process's CPU time
+    are appended to it (on a shared machine: the speed the code gets from a core it has)."""
     env = gym.make(env_id, scenario=scenario)
     n = env.action_space.n
     actions = np.random.default_rng(seed).integers(0, n, size=steps).tolist()
@@ -74,21 +78,24 @@ def single_env_rate(steps: int, repeats: int = 3, seed: int = 0, *, env_id: str 
     for _ in range(repeats):
         env.reset(seed=seed)
         episodes = 0
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
                 episodes += 1
         rates.append(steps / (time.perf_counter() - start))
+        if cpu_rates is not None:
+            cpu_rates.append(steps / (time.process_time() - cpu))
     env.close()
     return rates, episodes
 
 
 def batched_rate(steps: int, repeats: int = 3, num_envs: int = BATCH,
-                 seed: int = 0, *, env_id: str = ENV_ID,
-                 scenario: str = SCENARIO) -> tuple[list[float], int]:
-    """Env-steps per second of the batched features env, per repeat; episodes ended."""
+                 seed: int = 0, *, env_id: str = ENV_ID, scenario: str = SCENARIO,
+                 cpu_rates: list[float] | None = None) -> tuple[list[float], int]:
+    """Env-steps per second of the batched features env, per repeat; episodes ended
+    (``cpu_rates`` as in :func:`single_env_rate`)."""
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                         scenario=scenario)
     actions = np.random.default_rng(seed).integers(0, 15, size=(steps, num_envs))
@@ -100,11 +107,13 @@ def batched_rate(steps: int, repeats: int = 3, num_envs: int = BATCH,
     for _ in range(repeats):
         venv.reset(seed=seed)
         ended = 0
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         for a in actions:
             _, _, terminated, truncated, _ = venv.step(a)
             ended += int(terminated.sum() + truncated.sum())
         rates.append(steps * num_envs / (time.perf_counter() - start))
+        if cpu_rates is not None:
+            cpu_rates.append(steps * num_envs / (time.process_time() - cpu))
     venv.close()
     return rates, ended
 

@@ -14,14 +14,17 @@ loops, and random actions collide often, so resets are frequent.
 * **highway-fast-v0**: ``gym.make("highway-fast-v0")`` with random actions, and the ratios.
 
 Each timed loop runs ``--repeats`` times (default 3); the best rate is reported with the median
-beside it (on a shared machine the best run is the closest to the code's own speed). Run
-``python -m benchmarks findfollow [--quick]``. The numba kernels compile (or load from the
-cache) during warm-up, outside the timed loops.
+beside it (on a shared machine the best run is the closest to the code's own speed), and with
+the best rate by this process's CPU time (``cpu``: the speed on a core the code has to itself,
+which wall-clock rates reach only on an idle machine); the load average is printed before and
+after. Run ``python -m benchmarks findfollow [--quick]``. The numba kernels compile (or load
+from the cache) during warm-up, outside the timed loops.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections.abc import Sequence
@@ -44,28 +47,38 @@ STAGES = ("exit", "find", "follow")
 INDOOR = ("MSViper/Indoor-v0", "pedestrians")
 
 
-def generation_ms(count: int, stage: str = "find", seed: int = 0) -> float:
-    """Mean milliseconds per generated warehouse of ``stage``."""
+def generation_ms(count: int, stage: str = "find", seed: int = 0) -> tuple[float, float]:
+    """Mean milliseconds per generated warehouse of ``stage``: wall-clock and CPU time."""
     from msviper_gym.envs.findfollow import load_scenarios, sample_layout
 
     s = load_scenarios()
     rng = np.random.default_rng(seed)
     sample_layout(s.get(stage), s.robot, rng)  # warm-up (kernels)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(count):
         sample_layout(s.get(stage), s.robot, rng)
-    return 1e3 * (time.perf_counter() - start) / count
+    return (1e3 * (time.perf_counter() - start) / count,
+            1e3 * (time.process_time() - cpu) / count)
 
 
 def _verdict(ok: bool) -> str:
     return "meets target" if ok else "BELOW TARGET"
 
 
-def _line(label: str, rates: list[float], unit: str, target: float, extra: str) -> str:
+def _line(label: str, rates: list[float], unit: str, target: float, extra: str,
+          cpu: list[float]) -> str:
     best = max(rates)
     return (f"  {label:<24}{best:>12,.0f} {unit:<12} target >= {target:,.0f}   "
             f"{_verdict(best >= target)}   (best of {len(rates)}, median "
-            f"{statistics.median(rates):,.0f}; {extra})")
+            f"{statistics.median(rates):,.0f}; cpu {max(cpu):,.0f}, "
+            f"{_verdict(max(cpu) >= target).lower()}; {extra})")
+
+
+def _load() -> str:
+    try:
+        return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:  # pragma: no cover - not on every platform
+        return "load average n/a"
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -86,29 +99,40 @@ def main(argv: Sequence[str] | None = None) -> None:
     highway_steps = args.highway_steps or (20 if args.quick else 300)
     repeats = 1 if args.quick else args.repeats
 
+    load_before = _load()
     rows = []
     single_best = 0.0  # the slowest stage's best rate
     for stage in STAGES:
-        rates, resets = single_env_rate(single_steps, repeats, env_id=ENV_ID, scenario=stage)
+        cpu: list[float] = []
+        rates, resets = single_env_rate(single_steps, repeats, env_id=ENV_ID, scenario=stage,
+                                        cpu_rates=cpu)
         single_best = max(rates) if not single_best else min(single_best, max(rates))
         rows.append(_line(f"{stage}, single env", rates, "steps/s", SINGLE_TARGET,
-                          f"{single_steps:,} steps, {resets} resets"))
-    ff_batched, ff_ended = batched_rate(batch_steps, repeats, env_id=ENV_ID, scenario="follow")
+                          f"{single_steps:,} steps, {resets} resets", cpu))
+    cpu = []
+    ff_batched, ff_ended = batched_rate(batch_steps, repeats, env_id=ENV_ID, scenario="follow",
+                                        cpu_rates=cpu)
     rows.append(_line(f"follow, batched x{BATCH}", ff_batched, "env-steps/s", BATCH_TARGET,
-                      f"{batch_steps:,} x {BATCH} steps, {ff_ended} episodes ended"))
+                      f"{batch_steps:,} x {BATCH} steps, {ff_ended} episodes ended", cpu))
     gen = generation_ms(20 if args.quick else 200)
-    in_single, in_resets = single_env_rate(single_steps, repeats, env_id=INDOOR[0], scenario=INDOOR[1])
-    in_batched, in_ended = batched_rate(batch_steps, repeats, env_id=INDOOR[0], scenario=INDOOR[1])
+    in_single_cpu: list[float] = []
+    in_batched_cpu: list[float] = []
+    in_single, in_resets = single_env_rate(single_steps, repeats, env_id=INDOOR[0], scenario=INDOOR[1],
+                                           cpu_rates=in_single_cpu)
+    in_batched, in_ended = batched_rate(batch_steps, repeats, env_id=INDOOR[0], scenario=INDOOR[1],
+                                        cpu_rates=in_batched_cpu)
     highway = None if args.no_highway else highway_rate(highway_steps)
 
+    print(f"{load_before} before, {_load()} after")
     print(f"{ENV_ID}, 213-feature observation, random actions")
     print("\n".join(rows))
-    print(f"  warehouse generation    {gen:>12.2f} ms per layout (find stage; flood fill included)")
+    print(f"  warehouse generation    {gen[0]:>12.2f} ms per layout (find stage; flood fill "
+          f"included; cpu {gen[1]:.2f} ms)")
     print(f"{INDOOR[0]}, scenario {INDOOR[1]!r}, the same run")
     print(_line("single env", in_single, "steps/s", SINGLE_TARGET,
-                f"{single_steps:,} steps, {in_resets} resets"))
+                f"{single_steps:,} steps, {in_resets} resets", in_single_cpu))
     print(_line(f"batched x{BATCH}", in_batched, "env-steps/s", BATCH_TARGET,
-                f"{batch_steps:,} x {BATCH} steps, {in_ended} episodes ended"))
+                f"{batch_steps:,} x {BATCH} steps, {in_ended} episodes ended", in_batched_cpu))
     if highway is not None:
         print(f"highway-fast-v0    {highway:>12,.1f} steps/s      ({highway_steps} steps)")
         print(f"  ratio FindFollow single (slowest stage) / highway  {single_best / highway:>6,.0f} x")

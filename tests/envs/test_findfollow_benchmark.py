@@ -16,3 +16,4 @@ def test_quick_benchmark_prints_all_figures(capsys: pytest.CaptureFixture[str]) 
                   "highway-fast-v0", "ratio FindFollow batched / highway"):
         assert label in out, label
     assert out.count("target >= 10,000") == 4 and out.count("target >= 100,000") == 2
+    assert out.count("; cpu ") == 7 and out.startswith("load average")  # 6 rates, generation
