@@ -266,6 +266,19 @@ def test_a_declared_episode_measure_is_aggregated_and_shown(tmp_path) -> None:
     assert episode_info_measures(data) == []
 
 
+def test_the_report_gives_the_final_stage_share_of_the_selected_draws(tmp_path) -> None:
+    data = synthetic_data()
+    for row in data["per_seed"].values():
+        row["msviper"]["best_index"] = 1
+        row["msviper"]["history"][1]["stages"] = [
+            {"scenario": "empty", "drawn": 300}, {"scenario": "crowd", "drawn": 100}]
+        row["ssviper"]["best_index"] = 1
+        row["ssviper"]["history"][1]["stages"] = [{"scenario": "crowd", "drawn": 400}]
+    write_report(data, tmp_path)
+    assert ("fit on D' with these shares of `crowd` rows (mean over seeds; the rest from "
+            "`empty`): MSVIPER 25%, SSVIPER 100%.") in (tmp_path / "README.md").read_text()
+
+
 def test_the_analysis_linked_is_the_one_of_the_same_env(tmp_path) -> None:
     parent = tmp_path / "table1"
     (parent / "findfollow").mkdir(parents=True)

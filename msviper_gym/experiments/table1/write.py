@@ -87,6 +87,34 @@ def _sub_reports(out: Path) -> list[str]:
     return links
 
 
+def _final_share_text(data: Mapping[str, Any], methods: list[str], seeds: list[str]) -> str:
+    """What share of the selected trees' D' came from the final stage, per method (mean over
+    seeds; from each selected iteration's recorded draw), when the run has earlier stages."""
+    earlier = data["scenarios"][:-1]
+    shares = []
+    for m in methods:
+        values = []
+        for s in seeds:
+            e = data["per_seed"][s][m]
+            history, best = e.get("history"), e.get("best_index")
+            stages = (history[best].get("stages")
+                      if history and best is not None and 0 <= best < len(history) else None)
+            if not stages:
+                break
+            drawn = [float(st.get("drawn") or 0) for st in stages]
+            final = sum(d for d, st in zip(drawn, stages, strict=True)
+                        if st.get("scenario") == data["final_stage"])
+            values.append(final / sum(drawn) if sum(drawn) else 0.0)
+        else:
+            shares.append(f"{LABELS[m]} {sum(values) / len(values):.0%}")
+    if not earlier or not shares:
+        return ""
+    return (f" The selected trees themselves were fit on D' with these shares of "
+            f"`{data['final_stage']}` rows (mean over seeds; the rest from "
+            + ", ".join(f"`{s}`" for s in earlier) + "): " + ", ".join(shares)
+            + ". Comparing tree sizes along a run compares those states more than the methods.")
+
+
 def _preset_value(data: Mapping[str, Any], key: str, methods: list[str]) -> Any:
     """The value of a preset setting the methods share (``None`` when they differ or the data
     has no presets)."""
@@ -311,11 +339,8 @@ def write_report(data: Mapping[str, Any], out: str | Path) -> None:
             f"Every point: CART grown to purity (no capacity, no weights: the same fit for every "
             f"method) on n `{final}`-stage rows drawn from the D the method collected, mean over "
             "seeds with the 95% t band (a point needs every seed to have n such rows). Only "
-            f"the `{final}` states each method's rollouts visited differ. Along a run, MSVIPER's "
-            "trees are fit mostly on states of the earlier stages ("
-            + ", ".join(f"`{s}`" for s in data["scenarios"][:-1])
-            + f") and SSVIPER's on `{final}` states, which says more about the states than the "
-            "method.",
+            f"the `{final}` states each method's rollouts visited differ."
+            + _final_share_text(data, methods, seeds),
             "",
         ]
         ns = sorted({n for m in curves.values() for n in m})
