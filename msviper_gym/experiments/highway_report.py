@@ -5,8 +5,8 @@
 * :func:`cross_failures`: per tree and scenario, in how many seeds the tree fails there
   (:func:`~msviper_gym.experiments.highway.fails` against the expert on the same seeds);
 * :func:`write_report`: both files, rewritten after every finished (seed, method);
-* :func:`merge_reports`: one report from runs of the same settings on different seeds (each
-  seed's numbers depend only on the seed, so seeds may run in separate processes side by side):
+* :func:`merge_reports`: one report from runs of the same settings on different seeds (seeds
+  run side by side in separate processes; every policy of a seed is measured in one run):
   ``python -m msviper_gym.experiments.highway_report --out reports/highway RUN_DIR ...``.
 """
 
@@ -191,8 +191,8 @@ def write_report(result: Any, *, expert_path: Path, env_file: str) -> None:
            else "."),
         "",
         *([f"Merged from {len(result.sources)} runs of the same settings on different seeds "
-           f"({', '.join(f'`{s}`' for s in result.sources)}; one command per run above): a "
-           "seed's numbers depend only on the seed, not on the run it is in.", ""]
+           f"({', '.join(f'`{s}`' for s in result.sources)}; one command per run above). "
+           "Every policy of a seed was measured in the same run, on the same episodes.", ""]
           if result.sources else []),
         f"Expert `{display_path(expert_path)}`, scenario file `{display_path(env_file)}`, "
         f"curriculum E = {', '.join(result.curriculum)} (the final stage, `{result.hardest}`, is "
