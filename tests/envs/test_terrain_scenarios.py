@@ -64,7 +64,8 @@ def test_curriculum_budgets_are_the_shipped_experts() -> None:
     manifest = json.loads((expert_path("terrain").parent / "manifest.json").read_text())
     s = load_scenarios()
     trained = [(stage["scenario"], stage["timesteps"]) for stage in manifest["stages"]]
-    assert trained == list(zip(s.curriculum, s.timesteps))
+    assert trained == list(zip(s.curriculum, s.timesteps, strict=True))
+
 
 @pytest.mark.parametrize(
     ("mutate", "key", "words"),
