@@ -3,6 +3,7 @@
 ::
 
     msviper experiment table3 --out reports/table3            # 3 seeds, the shipped Terrain expert
+    msviper experiment table3 --workers 3 --out reports/table3  # the same, the seeds at once
 
 Every number comes from trees that MSVIPER distilled from the trained Terrain expert. For every
 distillation seed ``s`` (:func:`run_table3`):
