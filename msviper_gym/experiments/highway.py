@@ -100,6 +100,10 @@ class HighwayConfig(RunSpec):
         The capacity of every tree, in leaves.
     methods:
         Some of :data:`METHODS`.
+    selection:
+        Where every candidate tree is scored: ``"final"`` (the final stage, the presets'
+        choice) or ``"all"`` (the method's own stages, the ``n_cv`` trials dealt to them in
+        turn; the single-stage methods have one, so it changes only MSVIPER).
     backend, n_workers:
         The rollout backend of the distillations and tests (highway-env is slow per step:
         the process backend runs episodes in ``n_workers`` processes).
@@ -135,6 +139,10 @@ class HighwayConfig(RunSpec):
         check="positive_int", parse=positive_int, flag="--test-episodes", metavar="T")
     max_leaves: int = setting(32, "capacity of every tree in leaves (default 32)",
                               check="positive_int", parse=positive_int, metavar="L")
+    selection: str = setting(
+        "final", "the stages every candidate tree is scored on: final (the presets' choice) or "
+        "all (each of the method's stages in turn)", check="one_of", choices=("final", "all"),
+        metavar="S")
     methods: tuple[str, ...] = setting(
         METHODS, f"methods to run, some of {','.join(METHODS)} (default all)", check="some_of",
         choices=METHODS, parse=name_list, metavar="M,M,..")
@@ -221,7 +229,8 @@ def _distiller(method: str, config: HighwayConfig, curriculum: list[str], seed: 
     size: dict[str, Any] = ({"n_iter": config.n_iter, "budget": None} if config.n_iter is not None
                             else {"budget": config.budget})
     common = dict(max_leaf_nodes=config.max_leaves, n_eval_episodes=config.n_eval_episodes,
-                  seed=seed, backend=config.backend, n_workers=config.n_workers, **size)
+                  eval_scenarios=config.selection, seed=seed, backend=config.backend,
+                  n_workers=config.n_workers, **size)
     if method == "bc":  # one iteration of the whole budget (M = budget)
         if config.n_iter is not None:
             common.update(budget=config.n_iter * config.n_trajectories, n_iter=None)

@@ -257,3 +257,17 @@ def test_runs_of_different_seeds_merge_into_one_report(tmp_path: Path) -> None:
     write_report(other, expert_path=Path("e.zip"), env_file="envs/highway.toml")
     with pytest.raises(HighwayError, match="max_leaves = 64"):
         merge_reports(tmp_path / "m2", [runs[0], other.out])
+
+
+def test_selection_stages_reach_every_distiller() -> None:
+    from msviper_gym.experiments.highway import _distiller
+
+    for method in method_names(METHODS_ALL, CURRICULUM):
+        d = _distiller(method, HighwayConfig(selection="all"), CURRICULUM, 0)
+        assert d.eval_scenarios == "all" and d.max_leaf_nodes == 32
+    assert _distiller("msviper", HighwayConfig(), CURRICULUM, 0).eval_scenarios == "final"
+    with pytest.raises(HighwayError, match="selection"):
+        HighwayConfig(selection="best").validate()
+
+
+METHODS_ALL = ("msviper", "ssviper", "viper", "bc")
