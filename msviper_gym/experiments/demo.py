@@ -75,7 +75,7 @@ gives (:func:`msviper_gym.rollouts.world_snapshot`): FindFollow's person, Terrai
 Budget
 ------
 :data:`DEFAULT_BUDGET` keeps the whole command within about five minutes on a 2-core machine
-(see its comment for the measurement); FindFollow-v0 and Terrain-v0 take a smaller one
+(see its comment for the measurement), in FindFollow-v0 too; Terrain-v0 takes a smaller one
 (:data:`ENV_DEMOS`); :data:`QUICK_BUDGET` runs in seconds and exists for tests.
 """
 
@@ -211,17 +211,16 @@ ENV_DEMOS: dict[str, EnvDemo] = {
     ),
     "MSViper/FindFollow-v0": EnvDemo(
         fix="freezing",
-        # follow episodes last their whole 60 s when the robot keeps up (Indoor's end at the
-        # goal), so the Indoor budget took over 5 min here: a quarter of it (README's demo)
-        settings={"fix_scenario": "exit", "spec": DEFAULT_SPEC, "budget": 100,
-                  "n_eval_episodes": 10, "n_test_episodes": 20, "n_fix_episodes": 40},
+        # Indoor's budget: 3 min 19 s here with the machine nearly idle (README's demo)
+        settings={"fix_scenario": "exit", "spec": DEFAULT_SPEC},
         why="the same robot and lidar as Indoor-v0; leaving a box-filled room (`exit`) is where "
             "a tree can freeze in front of an obstacle",
     ),
     "MSViper/Terrain-v0": EnvDemo(
         fix="vibration",
         # pybullet steps ~30x slower than the Indoor kernel: a quarter of Indoor's budget and
-        # Table III's n_s = 10,000 (README's demo)
+        # Table III's n_s = 10,000, 2 min 49 s here with the machine nearly idle; by its step
+        # times Indoor's budget would take about 6.5 min (README's demo)
         settings={"fix_scenario": "rough", "spec": None, "budget": 100, "sample_size": 10_000,
                   "n_eval_episodes": 10, "n_test_episodes": 20, "n_fix_episodes": 50},
         series="vibration",

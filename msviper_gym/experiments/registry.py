@@ -72,7 +72,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             "distil the env's shipped expert with SSVIPER and MSVIPER, test, fix, write a report",
             "The whole pipeline on one expert: SSVIPER and MSVIPER distillation at the presets' "
             "defaults (400 expert-labelled trajectories each, 128 leaves; within five minutes on "
-            "two cores; a smaller budget in FindFollow-v0 and Terrain-v0), tests on held-out "
+            "two cores; a smaller budget in Terrain-v0), tests on held-out "
             "seeds, the env's fix (freezing; vibration in Terrain-v0), and a report directory "
             "with tables, plots, a picture of the tree's top levels, trajectory images and the "
             "trees.",

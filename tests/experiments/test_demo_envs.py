@@ -15,14 +15,17 @@ from msviper_gym.experiments.demo import (
     ENV_DEMOS,
     FIX_STEPS,
     OTHER_ENV_DEMO,
+    PIPELINE,
     QUICK_BUDGET,
     DemoConfig,
     DemoError,
+    DemoRun,
+    PolicyEntry,
+    Step,
     env_demo,
     prepare,
     run_demo,
 )
-from msviper_gym.experts import as_expert
 from msviper_gym.report import ReportError, Trajectory, plot_trajectories, plot_trajectory
 
 FINDFOLLOW = "MSViper/FindFollow-v0"
@@ -163,17 +166,22 @@ def test_the_envs_snapshots_name_the_person_and_the_terrain() -> None:
 
 
 # ---------------------------------------------------------------------------- whole runs
-def _vibration_aware(obs: np.ndarray) -> np.ndarray:
-    """A Terrain expert: slow down while the body rocks, else steer to the goal."""
-    angle, rates = obs[:, 1], np.abs(obs[:, 3]) + np.abs(obs[:, 4])
-    steer = np.where(angle > 0.3, 10, np.where(angle < -0.3, 9, 2))
-    return np.where(rates > 0.4, 6, steer)
+def _rocking_split(run: DemoRun) -> None:
+    """Split every leaf of the MSVIPER tree on ``roll_rate`` at 0.3 rad/s (both sides keeping
+    its action): a tree that decides on the vibration space, as the quick budget's tiny tree
+    need not."""
+    from msviper_gym.policy import TreePolicy
 
-
-def _logits(obs: np.ndarray) -> np.ndarray:
-    out = np.zeros((obs.shape[0], 15))
-    out[np.arange(obs.shape[0]), _vibration_aware(obs)] = 4.0
-    return out
+    entry = run.policies["msviper"]
+    tree = entry.tree.copy()
+    feature = tree.feature_names.index("roll_rate")
+    for leaf in np.flatnonzero(tree.is_leaf):
+        action = int(tree.action[leaf])
+        tree.split_leaf(int(leaf), feature=feature, threshold=0.3, left_action=action,
+                        right_action=action)
+    run.policies["msviper"] = PolicyEntry("msviper", entry.label,
+                                          TreePolicy.from_tree(tree, entry.policy), tree=tree,
+                                          source="the distilled tree, split on roll_rate")
 
 
 @pytest.mark.slow
@@ -200,11 +208,16 @@ def test_the_terrain_demo_fixes_vibration_and_draws_vb_along_the_paths(tmp_path)
     out = tmp_path / "tr"
     config = DemoConfig.quick_budget(env_id=TERRAIN, out=str(out), fix_always=True,
                                      test_stages="final")
-    run = run_demo(config, expert=as_expert(_vibration_aware, log_probs=_logits), verbose=False)
+    k = [s.name for s in PIPELINE].index("distil MSVIPER") + 1
+    pipeline = [*PIPELINE[:k], Step("split on roll rate", _rocking_split, lambda c, n: 1.0),
+                *PIPELINE[k:]]
+    run = run_demo(config, verbose=False, pipeline=pipeline)
+    assert run.expert_path.parent.name == "terrain"  # the env's shipped expert
     assert run.fix_kind == "vibration" and run.verification == {}  # no spec on Terrain
     plan = run.fix_plan
     assert plan["detection_seeds"] == run.seeds["fix_detection_seeds"]
     assert len(plan["candidates"]) == 8 and plan["chosen"] is not None
+    assert plan["candidates"][plan["chosen"]]["n_plus"] > 0
     readme = (out / "README.md").read_text()
     assert "## Detect and fix: vibration in `rough`" in readme
     assert "| V_b (rad/s) |" in readme  # the results table's column
