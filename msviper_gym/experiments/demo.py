@@ -220,7 +220,7 @@ ENV_DEMOS: dict[str, EnvDemo] = {
         fix="vibration",
         # pybullet steps ~30x slower than the Indoor kernel: a quarter of Indoor's budget and
         # Table III's n_s = 10,000, 2 min 49 s here with the machine nearly idle; by its step
-        # times Indoor's budget would take about 6.5 min (README's demo)
+        # times Indoor's budget would take at least 6.5 min (README's demo)
         settings={"fix_scenario": "rough", "spec": None, "budget": 100, "sample_size": 10_000,
                   "n_eval_episodes": 10, "n_test_episodes": 20, "n_fix_episodes": 50},
         series="vibration",
