@@ -32,6 +32,7 @@ from msviper_gym.scenario_sets import (
     is_scenario_set_file,
     load_scenario_set,
 )
+from msviper_gym.wrappers.class_state import ClassStateIsolation, known_class_state
 from msviper_gym.wrappers.flatten import FlatObservation, is_flat_box, space_name
 
 __all__ = [
@@ -121,6 +122,11 @@ class ScenarioSetFactory:
             # an unknown id: GymEnvFactory's error names the nearest registered one
             _ = GymEnvFactory(stage.env_id).spec
             raise EnvFactoryError(f"stage {stage.name!r}: {exc}") from None
+        leaking = known_class_state(env)
+        if leaking:
+            # highway-env's intersection sets vehicle-class attributes in reset: without this,
+            # an episode depends on which scenarios ran before it in the same process
+            env = ClassStateIsolation(env, leaking)
         env = FlatObservation(env, layout=self.scenario_set.layout)
         env.action_space.seed(int(seed))
         return env
