@@ -7,7 +7,9 @@ episodes of ``highway-fast-v0`` (the ``highway`` stage of ``envs/highway.toml``:
 5x5, DiscreteMetaAction) with a fixed rule-based driver (:func:`driver`) on
 
 * **serial**: the ``inprocess`` backend (one process; the scenario set's episodes are stepped
-  together in Gymnasium's ``SyncVectorEnv``, one driver call per step);
+  together in Gymnasium's ``SyncVectorEnv``, one driver call per step, its envs made inside the
+  timed call), and **serial, one env**: the same with ``vectorization="none"`` (one env, the
+  episodes one after another, as a worker runs its share);
 * **process**: a pool of 1 and of 2 worker processes;
 * **ray**: a local Ray instance with 1 and 2 CPUs,
 
@@ -62,12 +64,13 @@ def driver(obs: Any) -> np.ndarray:
 
 
 def rollout_rate(
-    backend: str, n_workers: int | None, n_episodes: int, max_steps: int, seed: int = 0
+    backend: str, n_workers: int | None, n_episodes: int, max_steps: int, seed: int = 0,
+    vectorization: str = "auto",
 ) -> tuple[float, float, Any]:
     """``(env-steps per second, start-up seconds, dataset)`` of one timed collection."""
     from msviper_gym.rollouts import RolloutEngine, ScenarioSetFactory, collect
 
-    factory = ScenarioSetFactory(scenario_file())
+    factory = ScenarioSetFactory(scenario_file(), vectorization=vectorization)
     t0 = time.perf_counter()
     with RolloutEngine(backend, n_workers) as engine:
         # warm-up: every worker imports highway-env and makes its env once (outside the timing)
@@ -106,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     n_episodes = args.episodes or (4 if args.quick else 8)
     max_steps = args.max_steps or (10 if args.quick else 30)
     workers = [int(w) for w in str(args.workers).split(",") if w.strip()]
-    runs: list[tuple[str, int | None]] = [("inprocess", None)]
+    runs: list[tuple[str, int | None]] = [("inprocess", None), ("serial-one-env", None)]
     runs += [("process", w) for w in workers]
     if not args.no_ray:
         try:
@@ -117,19 +120,23 @@ def main(argv: Sequence[str] | None = None) -> None:
             runs += [("ray", w) for w in workers]
     print(f"highway-fast-v0 ({SCENARIO} stage of envs/highway.toml), {n_episodes} episodes of "
           f"at most {max_steps} steps, rule-based driver; {os.cpu_count()} CPUs, {_load()}")
-    print(f"{'backend':<10} {'workers':>7} {'steps':>6} {'steps/s':>9} {'vs serial':>9} "
+    print(f"{'backend':<11} {'workers':>6} {'steps':>6} {'steps/s':>9} {'vs serial':>9} "
           f"{'start-up s':>10}  dataset")
     base_rate = base = None
     for backend, w in runs:
-        rate, startup, data = rollout_rate(backend, w, n_episodes, max_steps)
+        one_env = backend == "serial-one-env"
+        rate, startup, data = rollout_rate(
+            "inprocess" if one_env else backend, w, n_episodes, max_steps,
+            vectorization="none" if one_env else "auto",
+        )
         if base is None:
             base_rate, base = rate, data
             same = "(reference)"
         else:
             diff = compare(base, data)
             same = "identical to serial" if not diff else "DIFFERS in " + ", ".join(diff)
-        label = "serial" if backend == "inprocess" else backend
-        print(f"{label:<10} {w or 1:>7} {len(data):>6} {rate:>9.1f} {rate / base_rate:>8.2f}x "
+        label = {"inprocess": "serial", "serial-one-env": "serial-1env"}.get(backend, backend)
+        print(f"{label:<11} {w or 1:>6} {len(data):>6} {rate:>9.1f} {rate / base_rate:>8.2f}x "
               f"{startup:>10.1f}  {same}", flush=True)
     print(_load() + " after the runs")
 
