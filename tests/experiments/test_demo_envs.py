@@ -166,6 +166,7 @@ def test_the_envs_snapshots_name_the_person_and_the_terrain() -> None:
 
 
 # ---------------------------------------------------------------------------- whole runs
+# (quick budgets: 11 s and 17 s on this 2-core machine while it was otherwise idle)
 def _rocking_split(run: DemoRun) -> None:
     """Split every leaf of the MSVIPER tree on ``roll_rate`` at 0.3 rad/s (both sides keeping
     its action): a tree that decides on the vibration space, as the quick budget's tiny tree
@@ -184,7 +185,6 @@ def _rocking_split(run: DemoRun) -> None:
                                           source="the distilled tree, split on roll_rate")
 
 
-@pytest.mark.slow
 def test_the_findfollow_demo_draws_the_persons_path(tmp_path) -> None:
     out = tmp_path / "ff"
     run = run_demo(DemoConfig.quick_budget(env_id=FINDFOLLOW, out=str(out)), verbose=False)
@@ -203,7 +203,6 @@ def test_the_findfollow_demo_draws_the_persons_path(tmp_path) -> None:
     assert len(data["msviper"]["person_path"]) == len(data["msviper"]["path"])
 
 
-@pytest.mark.slow
 def test_the_terrain_demo_fixes_vibration_and_draws_vb_along_the_paths(tmp_path) -> None:
     out = tmp_path / "tr"
     config = DemoConfig.quick_budget(env_id=TERRAIN, out=str(out), fix_always=True,
