@@ -22,6 +22,10 @@ is one)::
     [shared.config]                    # ``config`` is a kwarg like any other:
     action = {type = "DiscreteMetaAction"}   # gym.make(env_id, config={...})
 
+    [info]                             # optional: info keys the pipeline reads, taken from
+    collision = "crashed"              # the env's own (highway-env says crashed), so that
+                                       # collision rates are measured; copied every step
+
     [layout]                           # optional: names of the flat observation's features
     names = ["x", "v"]                 # one per feature, and optionally
     groups = ["pos", "vel"]            # their groups (default "obs"); or, for a 2-D
@@ -73,7 +77,9 @@ __all__ = [
 #: The schema version this reader understands.
 SCHEMA_VERSION = 1
 
-_TOP = ("schema_version", "description", "imports", "curriculum", "shared", "layout", "stages")
+_TOP = (
+    "schema_version", "description", "imports", "curriculum", "shared", "info", "layout", "stages",
+)
 _STAGE = ("name", "env_id", "timesteps", "kwargs", "config")
 _LAYOUT = ("names", "groups", "rows", "columns", "row_groups")
 
@@ -135,6 +141,8 @@ class ScenarioSet:
     layout: FeatureLayout | None = None
     description: str = ""
     source: str | None = None
+    #: ``{our info key: the env's info key}`` (e.g. ``{"collision": "crashed"}``).
+    info_aliases: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         where = f"{self.source}: " if self.source else ""
@@ -218,7 +226,10 @@ class ScenarioSet:
     def describe(self) -> str:
         """A stable description (pins the env of a distillation run)."""
         parts = [f"{s.name}={s.env_id}{sorted(s.kwargs.items())!r}" for s in self.stages]
-        return "scenario-set " + " ".join(parts) + f" curriculum={list(self.curriculum)!r}"
+        text = "scenario-set " + " ".join(parts) + f" curriculum={list(self.curriculum)!r}"
+        if self.info_aliases:
+            text += f" info={sorted(self.info_aliases.items())!r}"
+        return text
 
 
 # ---------------------------------------------------------------------------- reading
@@ -303,6 +314,13 @@ def read_scenario_set(data: Mapping[str, Any], source: str | None = None) -> Sce
                 raise ScenarioSetError(f"{at} ({table['name']}): config is given twice (config and kwargs.config)")
             kwargs["config"] = _table(table["config"], f"{at} ({table['name']}) config")
         out.append(Stage(table["name"], table["env_id"], merge(shared, kwargs), steps))
+    info = _table(data.get("info", {}), f"{where}[info]")
+    for key, value in info.items():
+        if not isinstance(value, str) or not value or value == key:
+            raise ScenarioSetError(
+                f"{where}[info] {key}: expected the name of another key of the env's info "
+                f"(a non-empty string), got {value!r}"
+            )
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ScenarioSetError(f"{where}description must be a string, got {description!r}")
@@ -313,6 +331,7 @@ def read_scenario_set(data: Mapping[str, Any], source: str | None = None) -> Sce
         layout=_read_layout(_table(data["layout"], f"{where}[layout]"), where) if "layout" in data else None,
         description=description,
         source=source,
+        info_aliases=info,
     )
 
 

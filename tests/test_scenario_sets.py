@@ -63,6 +63,9 @@ def test_curriculum_may_reorder_and_repeat() -> None:
         ({"layout": {"names": ["a"], "groups": ["g", "h"]}}, "2 groups for 1 names"),
         ({"layout": {"rows": ["r"], "columns": ["c"], "row_groups": []}}, "0 row_groups for 1 rows"),
         ({"layout": {"name": ["a"]}}, "Did you mean 'names'"),
+        ({"info": {"collision": 3}}, "[info] collision"),
+        ({"info": {"collision": "collision"}}, "another key"),
+        ({"info": "crashed"}, "[info]"),
     ],
 )
 def test_bad_files_are_one_line_errors(change, words) -> None:
@@ -106,6 +109,7 @@ def test_the_highway_file_is_read_by_the_one_reader() -> None:
     assert {st.kwargs["config"]["action"]["type"] for st in s.stages} == {"DiscreteMetaAction"}
     assert len(s.layout) == 25 and s.layout.groups == ("ego", "vehicle")
     assert s.layout.names[:2] == ("ego.presence", "ego.x") and "vehicle[2].vx" in s.layout
+    assert s.info_aliases == {"collision": "crashed"}  # highway-env's name for a crash
     # registration.scenario_set reads a scenario-set path through the same reader
     assert scenario_set(str(HIGHWAY)).curriculum == s.curriculum
 
@@ -117,3 +121,11 @@ def test_missing_file_and_bad_toml(tmp_path) -> None:
     bad.write_text("schema_version = = 1")
     with pytest.raises(ScenarioSetError, match="not valid TOML"):
         load_scenario_set(bad)
+
+
+def test_info_aliases_are_read_and_pin_the_description() -> None:
+    plain = read_scenario_set(doc())
+    aliased = read_scenario_set(doc(info={"collision": "crashed"}))
+    assert plain.info_aliases == {} and aliased.info_aliases == {"collision": "crashed"}
+    assert "info=" not in plain.describe()  # sets without [info] describe themselves as before
+    assert "('collision', 'crashed')" in aliased.describe()

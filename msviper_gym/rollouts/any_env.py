@@ -34,6 +34,7 @@ from msviper_gym.scenario_sets import (
 )
 from msviper_gym.wrappers.class_state import ClassStateIsolation, known_class_state
 from msviper_gym.wrappers.flatten import FlatObservation, is_flat_box, space_name
+from msviper_gym.wrappers.info_aliases import InfoAliases
 
 __all__ = [
     "FlatInputExpert",
@@ -127,6 +128,8 @@ class ScenarioSetFactory:
             # highway-env's intersection sets vehicle-class attributes in reset: without this,
             # an episode depends on which scenarios ran before it in the same process
             env = ClassStateIsolation(env, leaking)
+        if self.scenario_set.info_aliases:
+            env = InfoAliases(env, self.scenario_set.info_aliases)
         env = FlatObservation(env, layout=self.scenario_set.layout)
         env.action_space.seed(int(seed))
         return env

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -93,4 +94,32 @@ def test_a_scenario_set_factory_pickles_for_the_process_backends() -> None:
     assert copy.describe() == factory.describe()
     env = copy("CartPole-v1", 0)
     assert env.spec.max_episode_steps == 30
+    env.close()
+
+
+def test_info_aliases_copy_the_envs_flag_under_the_pipelines_name() -> None:
+    from msviper_gym.scenario_sets import read_scenario_set
+    from msviper_gym.wrappers.info_aliases import InfoAliases
+
+    class Flagging(gym.Wrapper):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            return obs, reward, terminated, truncated, {**info, "crashed": terminated}
+
+    inner = InfoAliases(Flagging(gym.make("CartPole-v1")), {"collision": "crashed"})
+    inner.reset(seed=0)
+    terminated, info = False, {}
+    while not terminated:
+        _, _, terminated, _, info = inner.step(1)
+    assert info["collision"] is True and info["crashed"] is True
+    inner.close()
+    # the factory wraps its envs when the set has an [info] table
+    data = {"schema_version": 1, "info": {"collision": "crashed"},
+            "stages": [{"name": "pole", "env_id": "CartPole-v1"}]}
+    env = ScenarioSetFactory(read_scenario_set(data))("pole", 0)
+    wrapper, found = env, False
+    while hasattr(wrapper, "env"):
+        found |= isinstance(wrapper, InfoAliases)
+        wrapper = wrapper.env
+    assert found
     env.close()
