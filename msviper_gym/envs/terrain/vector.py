@@ -63,5 +63,10 @@ def make_terrain_vector_env(
     if asynchronous is None:
         asynchronous = use_processes(num_envs)
     if asynchronous:
-        return gym.vector.AsyncVectorEnv(fns, context=context)
-    return gym.vector.SyncVectorEnv(fns)
+        venv: gym.vector.VectorEnv = gym.vector.AsyncVectorEnv(fns, context=context)
+    else:
+        venv = gym.vector.SyncVectorEnv(fns)
+    # the control period, as the single env and Indoor's vector env give it (episode times in
+    # seconds, not steps, for the evaluation runner)
+    venv.dt = float(venv.get_attr("dt")[0])
+    return venv
