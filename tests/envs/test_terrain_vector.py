@@ -35,6 +35,18 @@ def test_make_vec_uses_the_vector_entry_point() -> None:
     vec.close()
 
 
+@pytest.mark.parametrize("asynchronous", [True, False])
+def test_vector_envs_give_the_control_period(asynchronous: bool) -> None:
+    """Episode times in seconds: the evaluation runner reads dt from the vector env."""
+    from msviper_gym.rollouts.envs import env_attr
+
+    vec = make_terrain_vector_env(2, asynchronous=asynchronous, scenario="flat")
+    env = TerrainEnv("flat")
+    assert env_attr(vec, "dt") == env.dt == 0.1
+    env.close()
+    vec.close()
+
+
 def test_processes_only_up_to_the_cpus() -> None:
     """Worker processes for 2..cpus envs; one env, or more envs than CPUs, step in-process
     (100 processes on 2 cores, one per evaluation episode, were several times slower)."""
