@@ -430,9 +430,8 @@ def run_table3(
     """Run Table III and write its report (``README.md``, ``results.json``, the trees); see
     the module docstring. ``expert`` (an Expert, SB3 model or callable) replaces loading
     ``config.expert``."""
-    from msviper_gym import resources
     from msviper_gym.experiments.curriculum import resolve_curriculum
-    from msviper_gym.experiments.expert import load_run_expert
+    from msviper_gym.experiments.expert import load_run_expert, resolve_expert_path
     from msviper_gym.report import prepare_output_dir
     from msviper_gym.rollouts import probe_env
     from msviper_gym.seeds import heldout_seeds
@@ -443,8 +442,8 @@ def run_table3(
         raise Table3Error("workers > 1 loads the expert from its file in every worker; give "
                           "config.expert (a path) instead of an expert object, or workers 1")
     started = time.perf_counter()
-    expert_path = resources.resolve_expert_path(
-        config.expert if expert is None else None, expert, error=Table3Error, default="terrain")
+    expert_path = resolve_expert_path(
+        config.expert if expert is None else None, expert, error=Table3Error, env_id=config.env_id)
     curriculum = resolve_curriculum(config.env_id, config.curriculum, error=Table3Error)
     scenario = config.scenario or curriculum[-1]
     info = probe_env(config.env_id, scenario)
