@@ -42,6 +42,7 @@ from typing import Any, ClassVar
 from msviper_gym.experiments.spec import (
     RunSpec,
     RunSpecError,
+    fraction,
     name_list,
     positive_int,
     setting,
@@ -71,15 +72,6 @@ WRITTEN = ("README.md", "results.json", "trees/")
 
 class HighwayError(RunSpecError):
     """Settings the highway experiment cannot run with."""
-
-
-def _fraction(text: str) -> float:
-    import argparse
-
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
 
 
 @dataclass(frozen=True)
@@ -152,10 +144,10 @@ class HighwayConfig(RunSpec):
                              parse=positive_int, metavar="W")
     fail_collision: float = setting(
         FAIL_COLLISION, "a tree fails where its collision rate exceeds the expert's by more "
-        "than this (default 0.1)", check="fraction", parse=_fraction, metavar="F")
+        "than this (default 0.1)", check="fraction", parse=fraction, metavar="F")
     fail_reward: float = setting(
         FAIL_REWARD, "... or its reward/ts is below this share of the expert's (default 0.9)",
-        check="fraction", parse=_fraction, metavar="F")
+        check="fraction", parse=fraction, metavar="F")
     overwrite: bool = setting(False, "replace a report in --out", check="bool")
 
     def check(self) -> None:

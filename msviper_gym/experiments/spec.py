@@ -41,6 +41,7 @@ __all__ = [
     "add_arguments",
     "check_value",
     "command_line",
+    "fraction",
     "from_arguments",
     "int_list",
     "name_list",
@@ -74,6 +75,14 @@ def positive_int(text: str) -> int:
 def non_negative_int(text: str) -> int:
     """An integer >= 0 (a seed)."""
     return _int_at_least(text, 0, "an integer >= 0")
+
+
+def fraction(text: str) -> float:
+    """A number (the setting's ``check="fraction"`` then holds it to [0, 1])."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
 
 
 def int_list(text: str) -> tuple[int, ...]:

@@ -51,6 +51,7 @@ import numpy as np
 from msviper_gym.experiments.spec import (
     RunSpec,
     RunSpecError,
+    fraction,
     int_list,
     name_list,
     positive_int,
@@ -110,15 +111,6 @@ def _float_list(text: str) -> tuple[float, ...]:
     if not values:
         raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}")
     return values
-
-
-def _fraction(text: str) -> float:
-    import argparse
-
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
 
 
 @dataclass(frozen=True)
@@ -194,7 +186,7 @@ class Table3Config(RunSpec):
         metavar="H,H,..")
     max_success_drop: float = setting(
         0.02, "success a fix may lose on the detection seeds and still be chosen (default "
-        "0.02)", check="fraction", parse=_fraction, metavar="F")
+        "0.02)", check="fraction", parse=fraction, metavar="F")
     workers: int = setting(
         1, "seeds run at once, each in its own worker process (default 1: in this process; "
         "the results are the same)", check="positive_int", parse=positive_int, metavar="W")
