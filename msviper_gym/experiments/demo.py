@@ -657,7 +657,6 @@ def fix_freezing(run: DemoRun) -> None:
     held-out episode in which the original tree froze, if any did."""
     from msviper_gym.evaluation import evaluate
     from msviper_gym.fixes import detect_tree, fix_tree
-    from msviper_gym.policy import TreePolicy
 
     c = run.config
     if c.fix_scenario is None:
@@ -703,17 +702,7 @@ def fix_freezing(run: DemoRun) -> None:
         eval_seed=eval_start,
         options=options,
     )
-    run.fix = report
-    mod = report.modification
-    run.seeds["fix_seeds"] = [eval_start, eval_start + c.n_fix_episodes - 1]
-    if mod.n_plus:
-        run.policies["msviper_fixed"] = PolicyEntry(
-            "msviper_fixed",
-            LABELS["msviper_fixed"],
-            TreePolicy.from_tree(report.tree, base.policy),
-            tree=report.tree,
-            source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the freezing fix",
-        )
+    mod = _keep_fix(run, report, base, eval_start, LABELS["msviper_fixed"], "freezing")
     # the episode to draw: the first held-out one in which the original tree froze. The fix
     # report keeps the rows of its before-run (episodes at the env's step cap); with another
     # cap (max_steps) the episodes are run once more at that cap
@@ -755,7 +744,6 @@ def fix_vibration(run: DemoRun) -> None:
     from msviper_gym.experiments.table2.search import try_options
     from msviper_gym.experiments.table3 import Table3Config, vibration_grid
     from msviper_gym.fixes import fix_tree
-    from msviper_gym.policy import TreePolicy
     from msviper_gym.rollouts import probe_env
 
     c = run.config
@@ -816,17 +804,7 @@ def fix_vibration(run: DemoRun) -> None:
     report = fix_tree(base.tree, "vibration", make_env=run.make_env, scenario=c.fix_scenario,
                       n_episodes=n_det, seed=start, eval_episodes=c.n_fix_episodes,
                       eval_seed=eval_start, options=options)
-    run.fix = report
-    mod = report.modification
-    run.seeds["fix_seeds"] = [eval_start, eval_start + c.n_fix_episodes - 1]
-    if mod.n_plus:
-        run.policies["msviper_fixed"] = PolicyEntry(
-            "msviper_fixed",
-            FIXED_LABELS["vibration"],
-            TreePolicy.from_tree(report.tree, base.policy),
-            tree=report.tree,
-            source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the vibration fix",
-        )
+    mod = _keep_fix(run, report, base, eval_start, FIXED_LABELS["vibration"], "vibration")
     _draw_fix(run, base, eval_start, "vibration")
     before, after = report.before or {}, report.after or {}
     run.log(
@@ -859,6 +837,25 @@ def _draw_fix(run: DemoRun, base: PolicyEntry, seed: int, kind: str) -> None:
             env_kwargs=run.env_kwargs or None,
             info_keys=(series,) if series else (),
         )
+
+
+def _keep_fix(run: DemoRun, report: Any, base: Any, eval_start: int, label: str, fix: str) -> Any:
+    """Record the fix ``report`` in ``run`` (and its fixed tree as a policy when it edited a
+    node); returns the report's modification."""
+    from msviper_gym.policy import TreePolicy
+
+    run.fix = report
+    mod = report.modification
+    run.seeds["fix_seeds"] = [eval_start, eval_start + run.config.n_fix_episodes - 1]
+    if mod.n_plus:
+        run.policies["msviper_fixed"] = PolicyEntry(
+            "msviper_fixed",
+            label,
+            TreePolicy.from_tree(report.tree, base.policy),
+            tree=report.tree,
+            source=f"MSVIPER's tree, {mod.n_plus} of {mod.n1} nodes edited by the {fix} fix",
+        )
+    return mod
 
 
 def _detector_options(options: dict[str, Any]) -> dict[str, Any]:
