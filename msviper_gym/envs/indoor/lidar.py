@@ -96,13 +96,22 @@ def _circle_beams(
         dst[i] = t if hit else old
 
 
-@njit(cache=True)
-def _cast_circle(
+# The two helpers below take and return scalars only. A numba call that passes arrays
+# increments and decrements each array's reference count (an atomic operation) around the
+# call; called once per object per scan, that bookkeeping cost more than the geometry. The
+# per-beam loops (_segment_beams, _circle_beams) are called only for objects in range.
+
+
+@njit(cache=True, inline="always")
+def _circle_span(
     px: float, py: float, cos_t: float, sin_t: float, wx: float, wy: float, r: float,
-    bc: NDArray[np.float64], bs: NDArray[np.float64], fov_lo: float, step: float,
-    max_range: float, out: NDArray[np.float64],
-) -> None:
-    n = out.shape[0]
+    max_range: float,
+) -> tuple[int, float, float, float, float, float, float]:
+    """A circle in the sensor frame: ``(code, cx, cy, d2, r2, phi, half)``.
+
+    ``code`` is 0 when the circle is out of range, 1 when the sensor is inside it (every beam
+    reads 0), 2 when beams within ``half`` of the bearing ``phi`` may hit it.
+    """
     dx = wx - px
     dy = wy - py
     cx = cos_t * dx + sin_t * dy
@@ -110,35 +119,29 @@ def _cast_circle(
     d2 = cx * cx + cy * cy
     d = math.sqrt(d2)
     if d - r >= max_range:
-        return
-    if d <= r:  # the sensor is inside the circle: every beam reads 0
-        for i in range(n):
-            out[i] = 0.0
-        return
-    phi = math.atan2(cy, cx)
-    half = math.asin(r / d)
-    r2 = r * r
-    for k in range(-1, 2):
-        i0, i1 = _index_range(phi - half + k * _TWO_PI, phi + half + k * _TWO_PI, fov_lo, step, n)
-        if i0 <= i1:
-            _circle_beams(i0, i1, cx, cy, r2, d2, bc, bs, out)
+        return 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if d <= r:
+        return 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return 2, cx, cy, d2, r * r, math.atan2(cy, cx), math.asin(r / d)
 
 
-@njit(cache=True)
-def _cast_segment(
-    px: float, py: float, cos_t: float, sin_t: float, seg: NDArray[np.float64],
-    bc: NDArray[np.float64], bs: NDArray[np.float64], fov_lo: float, step: float,
-    max_range: float, out: NDArray[np.float64],
-) -> None:
-    n = out.shape[0]
-    wax = seg[0] - px
-    way = seg[1] - py
-    nx = seg[4]
-    ny = seg[5]
+@njit(cache=True, inline="always")
+def _segment_span(
+    px: float, py: float, cos_t: float, sin_t: float, sx0: float, sy0: float, sx1: float,
+    sy1: float, nx: float, ny: float, max_range: float,
+) -> tuple[bool, float, float, float, float, float, float]:
+    """A segment row in the sensor frame: ``(visible, ax, ay, ex, ey, lo, hi)``.
+
+    ``(ax, ay)`` is its first endpoint, ``(ex, ey)`` the vector to the second and
+    ``[lo, hi]`` the bearings it subtends; ``visible`` is False for a one-sided segment seen
+    from behind or one wholly beyond ``max_range``.
+    """
+    wax = sx0 - px
+    way = sy0 - py
     if (nx != 0.0 or ny != 0.0) and nx * wax + ny * way >= 0.0:
-        return  # a one-sided segment seen from behind
-    wbx = seg[2] - px
-    wby = seg[3] - py
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # a one-sided segment seen from behind
+    wbx = sx1 - px
+    wby = sy1 - py
     ax = cos_t * wax + sin_t * way
     ay = -sin_t * wax + cos_t * way
     bx = cos_t * wbx + sin_t * wby
@@ -155,23 +158,16 @@ def _cast_segment(
     qy = ay + f * ey
     dmin = math.sqrt(qx * qx + qy * qy)
     if dmin >= max_range:
-        return
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     if dmin <= 1e-12:
-        lo = -math.pi
-        hi = math.pi
-    else:
-        pa = math.atan2(ay, ax)
-        delta = math.atan2(by, bx) - pa
-        if delta > math.pi:
-            delta -= _TWO_PI
-        elif delta < -math.pi:
-            delta += _TWO_PI
-        lo = pa + min(0.0, delta)
-        hi = pa + max(0.0, delta)
-    for k in range(-1, 2):
-        i0, i1 = _index_range(lo + k * _TWO_PI, hi + k * _TWO_PI, fov_lo, step, n)
-        if i0 <= i1:
-            _segment_beams(i0, i1, ax, ay, ex, ey, bc, bs, out)
+        return True, ax, ay, ex, ey, -math.pi, math.pi
+    pa = math.atan2(ay, ax)
+    delta = math.atan2(by, bx) - pa
+    if delta > math.pi:
+        delta -= _TWO_PI
+    elif delta < -math.pi:
+        delta += _TWO_PI
+    return True, ax, ay, ex, ey, pa + min(0.0, delta), pa + max(0.0, delta)
 
 
 @njit(cache=True)
@@ -208,15 +204,32 @@ def cast_scan(
                | (py - max(segments[k, 1], segments[k, 3]) > reach))
         near[m] = k
         m += not far
+    n = out.shape[0]
     for j in range(m):
-        _cast_segment(px, py, cos_t, sin_t, segments[near[j]], beam_cos, beam_sin, fov_lo, step,
-                      max_range, out)
-    for k in range(n_circles):
-        _cast_circle(px, py, cos_t, sin_t, circles[k, 0], circles[k, 1], circles[k, 2],
-                     beam_cos, beam_sin, fov_lo, step, max_range, out)
-    for k in range(n_peds):
-        _cast_circle(px, py, cos_t, sin_t, ped_pos[k, 0], ped_pos[k, 1], ped_radius[k],
-                     beam_cos, beam_sin, fov_lo, step, max_range, out)
+        k = near[j]
+        visible, ax, ay, ex, ey, lo, hi = _segment_span(
+            px, py, cos_t, sin_t, segments[k, 0], segments[k, 1], segments[k, 2],
+            segments[k, 3], segments[k, 4], segments[k, 5], max_range)
+        if visible:
+            for w in range(-1, 2):
+                i0, i1 = _index_range(lo + w * _TWO_PI, hi + w * _TWO_PI, fov_lo, step, n)
+                if i0 <= i1:
+                    _segment_beams(i0, i1, ax, ay, ex, ey, beam_cos, beam_sin, out)
+    for k in range(n_circles + n_peds):
+        if k < n_circles:
+            wx, wy, r = circles[k, 0], circles[k, 1], circles[k, 2]
+        else:
+            wx, wy, r = ped_pos[k - n_circles, 0], ped_pos[k - n_circles, 1], ped_radius[k - n_circles]
+        code, cx, cy, d2, r2, phi, half = _circle_span(px, py, cos_t, sin_t, wx, wy, r, max_range)
+        if code == 1:  # the sensor is inside the circle: every beam reads 0
+            for i in range(n):
+                out[i] = 0.0
+        elif code == 2:
+            for w in range(-1, 2):
+                i0, i1 = _index_range(phi - half + w * _TWO_PI, phi + half + w * _TWO_PI, fov_lo,
+                                      step, n)
+                if i0 <= i1:
+                    _circle_beams(i0, i1, cx, cy, r2, d2, beam_cos, beam_sin, out)
 
 
 @njit(cache=True)
