@@ -160,3 +160,44 @@ def test_lidar_spec_override_changes_the_scan_shape() -> None:
     assert obs["scan"].shape == (90,)
     assert env.observation_space["scan"].high.max() == np.float32(6.0)
     assert env.lidar_spec.n_beams == 90
+
+
+def _one_beam_scan(x: float, y: float, heading: float, reach: float, segs: np.ndarray,
+                   circles: np.ndarray) -> float:
+    """The reading of a one-beam ``cast_scan`` (beam angle 0, the scan's own culls)."""
+    out = np.empty(1)
+    cast_scan(np.array([x, y, heading]), segs, len(segs), circles, len(circles), np.zeros((1, 2)),
+              np.zeros(1), 0, np.ones(1), np.zeros(1), np.array([0.0, 0.0, reach]), out)
+    return float(out[0])
+
+
+@pytest.mark.parametrize("scenario", ["static", "doorway"])
+def test_cast_ray_is_a_one_beam_scan_bit_for_bit(scenario: str) -> None:
+    """``cast_ray`` (the FindFollow detector's sight line) reads exactly what a one-beam
+    ``cast_scan`` reads, from random points towards random targets, boxes, thin walls and
+    pillars included (the robot inside a pillar reads 0)."""
+    from msviper_gym.envs.indoor.lidar import cast_ray
+
+    s = load_scenarios()
+    rng = np.random.default_rng(7)
+    checked = hits = 0
+    for _ in range(8):
+        layout = sample_layout(s.get(scenario), s.robot, rng)
+        segs, circles = layout.segments, layout.circles
+        if scenario == "static" and len(circles) == 0:
+            circles = np.array([[2.0, 2.0, 0.4]])
+        width, height = layout.room
+        for _ in range(200):
+            x, y, tx, ty = rng.uniform(0.0, 1.0, 4) * (width, height, width, height)
+            d = math.hypot(tx - x, ty - y)
+            heading = math.atan2(ty - y, tx - x)
+            box = (min(x, tx) - 1e-6, min(y, ty) - 1e-6, max(x, tx) + 1e-6, max(y, ty) + 1e-6)
+            near = np.array([k for k, (ax, ay, bx, by, _nx, _ny) in enumerate(segs)
+                             if not (max(ax, bx) < box[0] or min(ax, bx) > box[2]
+                                     or max(ay, by) < box[1] or min(ay, by) > box[3])], dtype=int)
+            expected = _one_beam_scan(x, y, heading, d, segs[near].reshape(-1, 6), circles)
+            got = cast_ray(x, y, heading, d, segs, len(segs), circles, len(circles), *box)
+            assert np.float64(got).tobytes() == np.float64(expected).tobytes()
+            checked += 1
+            hits += expected < d
+    assert checked == 1600 and 0 < hits < checked  # both clear and blocked sight lines occur

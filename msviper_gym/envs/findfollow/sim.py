@@ -9,7 +9,7 @@ what this task needs on top:
 
 * the **target detector**: the person (pedestrian 0) is in view when within ``target.range``,
   within ``± fov_deg / 2`` of the heading and not occluded; occlusion is one ray of the lidar's
-  own :func:`~msviper_gym.envs.indoor.lidar.cast_scan` from the robot towards the person,
+  own ray cast (:func:`~msviper_gym.envs.indoor.lidar.cast_ray`) from the robot towards the person,
   against the walls, shelves and boxes (other people do not occlude);
 * the **goal rule** (the goal features of the 213-dim state), in this order: the person's
   position when in view (``"seen"``); the last position where they were seen, for ``memory``
@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from msviper_gym.actions import STOP_ACTION, ActionTable, action_table
 from msviper_gym.envs.findfollow.generator import WarehouseLayout, sample_layout
 from msviper_gym.envs.findfollow.scenarios import Scenario, ScenarioError, ScenarioSet
-from msviper_gym.envs.indoor.lidar import beam_tables, cast_scan
+from msviper_gym.envs.indoor.lidar import beam_tables, cast_ray
 from msviper_gym.envs.indoor.sim import InvalidActionError, raw_observation_space
 from msviper_gym.envs.indoor.world import WorldBatch, step_worlds
 from msviper_gym.sensors import LidarSpec
@@ -91,16 +91,13 @@ def _advance(
     consts: NDArray[np.float64], fs: NDArray[np.float64], ints: NDArray[np.int64],
     pauses: NDArray[np.int64], prev_action: NDArray[np.int64], scan64: NDArray[np.float64],
     scan32: NDArray[np.float32], goal_obs: NDArray[np.float32], reward: NDArray[np.float64],
-    terminated: NDArray[np.bool_], truncated: NDArray[np.bool_], ray: NDArray[np.float64],
-    cand: NDArray[np.float64], world_goal: NDArray[np.float64],
+    terminated: NDArray[np.bool_], truncated: NDArray[np.bool_], world_goal: NDArray[np.float64],
 ) -> None:
     """Detector, goal rule, following, rewards, episode ends and pauses of the ``mask`` rows.
 
     Called after each physics step, and with ``resetting`` after a reset (then only the
-    observation side runs: no step is counted, no reward, no pause). ``ray`` is scratch:
-    ``[x, y, heading, cos, sin, fov_lo, step, max_range, out]``; ``cand`` scratch rows for the
-    segments near the sight line (at least as many as any world has). The chosen goal is
-    also written to the world batch's ``world_goal`` rows (what the world kernel senses next).
+    observation side runs: no step is counted, no reward, no pause). The chosen goal is also
+    written to the world batch's ``world_goal`` rows (what the world kernel senses next).
     """
     for b in range(mask.shape[0]):
         if not mask[b]:
@@ -133,28 +130,12 @@ def _advance(
             if d <= qr:
                 visible = True
             else:
-                # only segments whose bounding box meets the sight line's can occlude: copy
-                # those to ``cand`` and cast the one ray against them
-                lo_x = min(px, qx) - 1e-6
-                hi_x = max(px, qx) + 1e-6
-                lo_y = min(py, qy) - 1e-6
-                hi_y = max(py, qy) + 1e-6
-                # (branch-free: every row is written, the count moves only for a kept one)
-                m = 0
-                for k in range(n_segs[b]):
-                    s = segs[b, k]
-                    out = ((max(s[0], s[2]) < lo_x) | (min(s[0], s[2]) > hi_x)
-                           | (max(s[1], s[3]) < lo_y) | (min(s[1], s[3]) > hi_y))
-                    for j in range(6):
-                        cand[m, j] = s[j]
-                    m += not out
-                ray[0] = px
-                ray[1] = py
-                ray[2] = pose[b, 2] + ang
-                ray[7] = d
-                cast_scan(ray[0:3], cand, m, circles[b], n_circles[b], ped_pos[b],
-                          ped_radius[b], 0, ray[3:4], ray[4:5], ray[5:8], ray[8:9])
-                visible = ray[8] >= d - qr
+                # one ray of the lidar from the robot towards the person; only segments whose
+                # bounding box meets the sight line's can occlude
+                seen = cast_ray(px, py, pose[b, 2] + ang, d, segs[b], n_segs[b], circles[b],
+                                n_circles[b], min(px, qx) - 1e-6, min(py, qy) - 1e-6,
+                                max(px, qx) + 1e-6, max(py, qy) + 1e-6)
+                visible = seen >= d - qr
         fs[b, F_TDIST] = d
         fs[b, F_TANGLE] = ang
         if visible:
@@ -319,7 +300,7 @@ def _step_batch(
     consts: NDArray[np.float64], fs: NDArray[np.float64], ints: NDArray[np.int64],
     pauses: NDArray[np.int64], prev_action: NDArray[np.int64], scan32: NDArray[np.float32],
     goal_obs: NDArray[np.float32], reward: NDArray[np.float64], terminated: NDArray[np.bool_],
-    truncated: NDArray[np.bool_], ray: NDArray[np.float64], cand: NDArray[np.float64],
+    truncated: NDArray[np.bool_],
 ) -> int:
     """One whole step of the ``mask`` rows in one call (one dispatch instead of several).
 
@@ -342,8 +323,7 @@ def _step_batch(
                 collided, min_ped, goal_polar, acc)
     _advance(mask, False, actions, pose, velocity, collided, segs, n_segs, circles, n_circles,
              ped_pos, ped_vel, ped_radius, ped_speed, ped_wp, ped_wp_index, consts, fs, ints,
-             pauses, prev_action, scan64, scan32, goal_obs, reward, terminated, truncated, ray,
-             cand, goal)
+             pauses, prev_action, scan64, scan32, goal_obs, reward, terminated, truncated, goal)
     return -1
 
 
@@ -438,8 +418,6 @@ class FindFollowSimulation:
         self.prev_action = np.full(n, STOP_ACTION, dtype=np.int64)
         self.scan = np.zeros((n, self.lidar_spec.n_beams), dtype=np.float32)
         self.goal_obs = np.zeros((n, 2), dtype=np.float32)
-        self._ray = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-        self._cand = np.zeros((self.world.segments.shape[1], 6))
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._command = np.zeros((n, 2))
@@ -492,8 +470,6 @@ class FindFollowSimulation:
             self.pauses[i, : len(pauses)] = pauses
             self.consts[i] = self._constants[scenario.name]
             mask[i] = True
-        if self._cand.shape[0] < self.world.segments.shape[1]:  # the world batch grew
-            self._cand = np.zeros((self.world.segments.shape[1], 6))
         self.world.sense(mask, self.robot_params, self.beam_cos, self.beam_sin, self.lidar_params)
         self.prev_action[mask] = STOP_ACTION
         self._run(mask, True, self._stop)
@@ -504,7 +480,7 @@ class FindFollowSimulation:
                  w.n_segments, w.circles, w.n_circles, w.ped_pos, w.ped_vel, w.ped_radius,
                  w.ped_speed, w.ped_waypoints, w.ped_wp_index, self.consts, self.fs, self.ints,
                  self.pauses, self.prev_action, w.scan, self.scan, self.goal_obs, self._reward,
-                 self._terminated, self._truncated, self._ray, self._cand, w.goal)
+                 self._terminated, self._truncated, w.goal)
 
     def step(
         self,
@@ -531,7 +507,7 @@ class FindFollowSimulation:
                         self.crowd_params, self.beam_cos, self.beam_sin, self.lidar_params,
                         w.scan, w.collided, w.min_ped, w.goal_polar, w.acc, self.consts, self.fs,
                         self.ints, self.pauses, self.prev_action, self.scan, self.goal_obs,
-                        self._reward, self._terminated, self._truncated, self._ray, self._cand)
+                        self._reward, self._terminated, self._truncated)
         if b >= 0:
             raise InvalidActionError(
                 f"action {int(actions[b])} (env {b}) is outside the {self.action_table.name!r} "

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from msviper_gym.sensors import LidarSpec
 
-__all__ = ["beam_tables", "cast_scan", "cast_scans"]
+__all__ = ["beam_tables", "cast_ray", "cast_scan", "cast_scans"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -96,21 +96,21 @@ def _circle_beams(
         dst[i] = t if hit else old
 
 
-# The two helpers below take and return scalars only. A numba call that passes arrays
-# increments and decrements each array's reference count (an atomic operation) around the
-# call; called once per object per scan, that bookkeeping cost more than the geometry. The
-# per-beam loops (_segment_beams, _circle_beams) are called only for objects in range.
+# The helpers below take and return scalars only. A numba call that passes arrays increments
+# and decrements each array's reference count (an atomic operation) around the call; called
+# once per object per scan, that bookkeeping cost more than the geometry. The per-beam loops
+# (_segment_beams, _circle_beams) are called only for objects in range.
 
 
 @njit(cache=True, inline="always")
-def _circle_span(
+def _circle_frame(
     px: float, py: float, cos_t: float, sin_t: float, wx: float, wy: float, r: float,
     max_range: float,
-) -> tuple[int, float, float, float, float, float, float]:
-    """A circle in the sensor frame: ``(code, cx, cy, d2, r2, phi, half)``.
+) -> tuple[int, float, float, float, float]:
+    """A circle in the sensor frame: ``(code, cx, cy, d2, d)``.
 
     ``code`` is 0 when the circle is out of range, 1 when the sensor is inside it (every beam
-    reads 0), 2 when beams within ``half`` of the bearing ``phi`` may hit it.
+    reads 0), 2 when beams may hit it.
     """
     dx = wx - px
     dy = wy - py
@@ -118,28 +118,25 @@ def _circle_span(
     cy = -sin_t * dx + cos_t * dy
     d2 = cx * cx + cy * cy
     d = math.sqrt(d2)
-    if d - r >= max_range:
-        return 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    if d <= r:
-        return 1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    return 2, cx, cy, d2, r * r, math.atan2(cy, cx), math.asin(r / d)
+    code = 0 if d - r >= max_range else (1 if d <= r else 2)
+    return code, cx, cy, d2, d
 
 
 @njit(cache=True, inline="always")
-def _segment_span(
+def _segment_frame(
     px: float, py: float, cos_t: float, sin_t: float, sx0: float, sy0: float, sx1: float,
     sy1: float, nx: float, ny: float, max_range: float,
-) -> tuple[bool, float, float, float, float, float, float]:
-    """A segment row in the sensor frame: ``(visible, ax, ay, ex, ey, lo, hi)``.
+) -> tuple[bool, float, float, float, float, float, float, float]:
+    """A segment row in the sensor frame: ``(visible, ax, ay, bx, by, ex, ey, dmin)``.
 
-    ``(ax, ay)`` is its first endpoint, ``(ex, ey)`` the vector to the second and
-    ``[lo, hi]`` the bearings it subtends; ``visible`` is False for a one-sided segment seen
-    from behind or one wholly beyond ``max_range``.
+    ``(ax, ay)``, ``(bx, by)`` are its endpoints, ``(ex, ey)`` the vector between them and
+    ``dmin`` its distance; ``visible`` is False for a one-sided segment seen from behind or
+    one wholly beyond ``max_range``.
     """
     wax = sx0 - px
     way = sy0 - py
     if (nx != 0.0 or ny != 0.0) and nx * wax + ny * way >= 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # a one-sided segment seen from behind
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # a one-sided segment seen from behind
     wbx = sx1 - px
     wby = sy1 - py
     ax = cos_t * wax + sin_t * way
@@ -157,17 +154,21 @@ def _segment_span(
     qx = ax + f * ex
     qy = ay + f * ey
     dmin = math.sqrt(qx * qx + qy * qy)
-    if dmin >= max_range:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return not dmin >= max_range, ax, ay, bx, by, ex, ey, dmin
+
+
+@njit(cache=True, inline="always")
+def _bearings(ax: float, ay: float, bx: float, by: float, dmin: float) -> tuple[float, float]:
+    """The bearings ``[lo, hi]`` a segment from ``a`` to ``b`` at distance ``dmin`` subtends."""
     if dmin <= 1e-12:
-        return True, ax, ay, ex, ey, -math.pi, math.pi
+        return -math.pi, math.pi
     pa = math.atan2(ay, ax)
     delta = math.atan2(by, bx) - pa
     if delta > math.pi:
         delta -= _TWO_PI
     elif delta < -math.pi:
         delta += _TWO_PI
-    return True, ax, ay, ex, ey, pa + min(0.0, delta), pa + max(0.0, delta)
+    return pa + min(0.0, delta), pa + max(0.0, delta)
 
 
 @njit(cache=True)
@@ -191,7 +192,7 @@ def cast_scan(
         out[i] = max_range
     # A segment whose bounding box lies farther than max_range (plus a margin far above
     # rounding) along x or y cannot be hit; skipping it here saves the call, and the result is
-    # the same as _cast_segment's own range cull. Large worlds have many such segments. The
+    # the same as _segment_frame's own range cull. Large worlds have many such segments. The
     # cull is branch-free (the kept indices, in order), which is several times faster than a
     # branch per segment that the CPU cannot predict.
     reach = max_range + 1e-6
@@ -207,10 +208,11 @@ def cast_scan(
     n = out.shape[0]
     for j in range(m):
         k = near[j]
-        visible, ax, ay, ex, ey, lo, hi = _segment_span(
+        visible, ax, ay, bx, by, ex, ey, dmin = _segment_frame(
             px, py, cos_t, sin_t, segments[k, 0], segments[k, 1], segments[k, 2],
             segments[k, 3], segments[k, 4], segments[k, 5], max_range)
         if visible:
+            lo, hi = _bearings(ax, ay, bx, by, dmin)
             for w in range(-1, 2):
                 i0, i1 = _index_range(lo + w * _TWO_PI, hi + w * _TWO_PI, fov_lo, step, n)
                 if i0 <= i1:
@@ -220,16 +222,77 @@ def cast_scan(
             wx, wy, r = circles[k, 0], circles[k, 1], circles[k, 2]
         else:
             wx, wy, r = ped_pos[k - n_circles, 0], ped_pos[k - n_circles, 1], ped_radius[k - n_circles]
-        code, cx, cy, d2, r2, phi, half = _circle_span(px, py, cos_t, sin_t, wx, wy, r, max_range)
+        code, cx, cy, d2, d = _circle_frame(px, py, cos_t, sin_t, wx, wy, r, max_range)
         if code == 1:  # the sensor is inside the circle: every beam reads 0
             for i in range(n):
                 out[i] = 0.0
         elif code == 2:
+            r2 = r * r
+            phi = math.atan2(cy, cx)
+            half = math.asin(r / d)
             for w in range(-1, 2):
                 i0, i1 = _index_range(phi - half + w * _TWO_PI, phi + half + w * _TWO_PI, fov_lo,
                                       step, n)
                 if i0 <= i1:
                     _circle_beams(i0, i1, cx, cy, r2, d2, beam_cos, beam_sin, out)
+
+
+@njit(cache=True, error_model="numpy")
+def cast_ray(
+    x: float, y: float, heading: float, max_range: float,
+    segments: NDArray[np.float64], n_segments: int,
+    circles: NDArray[np.float64], n_circles: int,
+    lo_x: float, lo_y: float, hi_x: float, hi_y: float,
+) -> float:
+    """Distance along one ray from ``(x, y)`` at ``heading``: :func:`cast_scan` for one beam.
+
+    Only segments whose bounding box meets the box ``[lo_x, hi_x] × [lo_y, hi_y]`` are tested
+    (pass a box around the ray's extent), and the circles (no pedestrians). The result is
+    bit for bit the reading of a one-beam ``cast_scan`` of those segments and circles (beam
+    angle 0, ``params = (0, 0, max_range)``): the same culls and the same arithmetic, without
+    the bearing spans that a scan needs to pick its beams (one beam is always tested).
+    """
+    c = 1.0  # the one beam's cos and sin, as a one-beam scan's beam table holds them
+    s = 0.0
+    cos_t = math.cos(heading)
+    sin_t = math.sin(heading)
+    best = max_range
+    reach = max_range + 1e-6
+    for k in range(n_segments):
+        sx0 = segments[k, 0]
+        sy0 = segments[k, 1]
+        sx1 = segments[k, 2]
+        sy1 = segments[k, 3]
+        if (max(sx0, sx1) < lo_x or min(sx0, sx1) > hi_x
+                or max(sy0, sy1) < lo_y or min(sy0, sy1) > hi_y):
+            continue
+        if (min(sx0, sx1) - x > reach or x - max(sx0, sx1) > reach
+                or min(sy0, sy1) - y > reach or y - max(sy0, sy1) > reach):
+            continue
+        visible, ax, ay, _, _, ex, ey, _ = _segment_frame(
+            x, y, cos_t, sin_t, sx0, sy0, sx1, sy1, segments[k, 4], segments[k, 5], max_range)
+        if not visible:
+            continue
+        num_t = ax * ey - ay * ex
+        den = c * ey - s * ex
+        t = num_t / den
+        u = (ax * s - ay * c) / den
+        if (t >= 0.0) & (u >= 0.0) & (u <= 1.0) & (t < best):
+            best = t
+    for k in range(n_circles):
+        r = circles[k, 2]
+        code, cx, cy, d2, _ = _circle_frame(x, y, cos_t, sin_t, circles[k, 0], circles[k, 1], r,
+                                            max_range)
+        if code == 1:
+            best = 0.0
+        elif code == 2:
+            proj = cx * c + cy * s
+            disc = r * r - (d2 - proj * proj)
+            t = proj - math.sqrt(disc)
+            t = t if t > 0.0 else 0.0
+            if (disc >= 0.0) & (proj > 0.0) & (t < best):
+                best = t
+    return best
 
 
 @njit(cache=True)
