@@ -69,6 +69,73 @@ def test_hundreds_of_layouts_are_connected(stage: str) -> None:
         check_connected(layout)
 
 
+def test_reachable_cells_answers_as_a_breadth_first_fill_does() -> None:
+    """The connected-runs fill reaches, from any start, exactly the targets that a 4-connected
+    labelling of the same free cells (the cell rule written again in numpy) puts in the
+    start's component: reachable, cut-off and blocked targets, blocked starts included."""
+    from msviper_gym.envs.findfollow.generator import reachable_cells
+
+    rng = np.random.default_rng(11)
+    answers = {True: 0, False: 0}
+    for layout in layouts("find", range(6)) + layouts("exit", range(6, 9)):
+        segs = layout.world.segments
+        w, h = layout.world.room
+        nx, ny = math.ceil(w / CELL), math.ceil(h / CELL)
+        cx0 = (np.arange(nx) + 0.5) * CELL
+        cy0 = (np.arange(ny) + 0.5) * CELL
+        blocked = np.zeros((ny, nx), dtype=bool)
+        for ax, ay, bx, by, _nx, _ny in segs:
+            ex, ey = bx - ax, by - ay
+            len2 = ex * ex + ey * ey
+            cx = (cx0 - ax)[None, :]
+            cy = (cy0 - ay)[:, None]
+            f = np.minimum(1.0, np.maximum(0.0, (cx * ex + cy * ey) / len2)) if len2 > 0 else 0.0
+            dx, dy = cx - f * ex, cy - f * ey
+            blocked |= dx * dx + dy * dy < ROBOT_R * ROBOT_R
+        labels, _ = ndimage.label(~blocked)  # 4-connected
+        for _ in range(20):
+            start = rng.uniform(0.0, 1.0, 2) * (w, h)
+            targets = rng.uniform(0.0, 1.0, (15, 2)) * (w, h)
+            got = reachable_cells(segs, len(segs), w, h, ROBOT_R, CELL, start, targets)
+            root = label_at(labels, *start)
+            expected = [root > 0 and label_at(labels, x, y) == root for x, y in targets]
+            assert got.tolist() == expected
+            for answer in expected:
+                answers[answer] += 1
+    assert min(answers.values()) > 100  # both answers are common
+
+
+def test_reachable_cells_is_four_connected_on_random_mazes() -> None:
+    """Point obstacles at cell centres with a radius under half a cell block exactly their own
+    cell: random mazes at 35-55 % density, where diagonal-only contacts and long detours are
+    everywhere, reach exactly the cells of the start's 4-connected component."""
+    from msviper_gym.envs.findfollow.generator import reachable_cells
+
+    rng = np.random.default_rng(12)
+    nx, ny, radius = 40, 30, 0.05
+    w, h = nx * CELL, ny * CELL
+    answers = {True: 0, False: 0}
+    for density in (0.35, 0.45, 0.55):
+        for _ in range(10):
+            blocked = rng.random((ny, nx)) < density
+            jj, ii = np.nonzero(blocked)
+            px, py = (ii + 0.5) * CELL, (jj + 0.5) * CELL
+            segs = np.stack([px, py, px, py, 0 * px, 0 * py], axis=1)
+            labels, _ = ndimage.label(~blocked)
+            free = np.argwhere(~blocked)
+            start_cell = free[rng.integers(len(free))]
+            start = (start_cell[::-1] + 0.5) * CELL
+            cells = rng.integers(0, (ny, nx), size=(60, 2))
+            targets = (cells[:, ::-1] + 0.5) * CELL
+            got = reachable_cells(segs, len(segs), w, h, radius, CELL, start, targets)
+            root = labels[tuple(start_cell)]
+            expected = [labels[j, i] == root for j, i in cells]
+            assert got.tolist() == expected
+            for answer in expected:
+                answers[answer] += 1
+    assert min(answers.values()) > 100
+
+
 def test_rooms_and_doors_form_a_connected_graph() -> None:
     for layout in layouts("find", range(20)):
         n_rooms = len(layout.rooms)

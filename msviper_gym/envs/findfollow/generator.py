@@ -23,8 +23,8 @@ so a seed fixes the warehouse. One attempt builds, in order:
 6. **boxes**: ``boxes`` per room, randomly rotated, never within ``door_keepout`` of a door,
    on a route or near the robot's start;
 7. **the connectivity check**: a grid flood fill (0.1 m cells whose centres keep the robot's
-   radius from every segment) from the robot's start must reach every door and every waypoint
-   of the person's route.
+   radius from every segment, 4-connected; computed as connected runs of free cells) from the
+   robot's start must reach every door and every waypoint of the person's route.
 
 An attempt that fails (a route with no clear legs, a disconnected grid) is redrawn from the
 same generator; after ``warehouse.tries`` attempts :class:`GenerationError` is raised, never a
@@ -261,19 +261,55 @@ def _place_boxes(u: NDArray[np.float64], counts: NDArray[np.int64], rooms: NDArr
     return ns
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _raster_row(dst: NDArray[np.uint8], i0: int, cell: float, ax: float, cy: float, ex: float,
+                ey: float, len2: float, r2: float) -> None:
+    """Mark the cells ``i0, i0 + 1, …`` of one row (``dst``, a view from ``i0``) whose centres
+    lie within ``sqrt(r2)`` of the segment from ``(ax, ·)`` along ``(ex, ey)``; ``cy`` is the
+    row centre's offset from the segment's start. Branch-free, so that it vectorises."""
+    if len2 > 0.0:
+        for m in range(dst.shape[0]):
+            cx = (i0 + m + 0.5) * cell - ax
+            f = min(1.0, max(0.0, (cx * ex + cy * ey) / len2))
+            dx = cx - f * ex
+            dy = cy - f * ey
+            dst[m] |= dx * dx + dy * dy < r2
+    else:  # a zero-length segment: the distance to its point
+        for m in range(dst.shape[0]):
+            cx = (i0 + m + 0.5) * cell - ax
+            dx = cx - 0.0 * ex
+            dy = cy - 0.0 * ey
+            dst[m] |= dx * dx + dy * dy < r2
+
+
+@njit(cache=True, inline="always")
+def _run_root(i: int, j: int, first: NDArray[np.int32], run_lo: NDArray[np.int32],
+              run_hi: NDArray[np.int32], parent: NDArray[np.int32]) -> int:
+    """The component of the run holding cell ``(i, j)``, or -1 for a blocked cell."""
+    for r in range(first[j], first[j + 1]):
+        if run_lo[r] <= i <= run_hi[r]:
+            while parent[r] != r:
+                r = parent[r]
+            return r
+    return -1
+
+
 @njit(cache=True)
 def reachable_cells(segs: NDArray[np.float64], n: int, width: float, height: float,
                     radius: float, cell: float, start: NDArray[np.float64],
                     targets: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Which ``targets`` a disc of ``radius`` can reach from ``start`` (grid flood fill).
+    """Which ``targets`` a disc of ``radius`` can reach from ``start`` (a grid flood fill).
 
     Cells are ``cell`` wide; a cell is free when its centre keeps ``radius`` from every
-    segment, and the disc moves between 4-connected free cells.
+    segment, and the disc moves between 4-connected free cells. The fill is computed as
+    connected runs: each maximal run of free cells in a row is joined (union-find) to the runs
+    of the row below that share a column with it, and a target is reached when its run is in
+    the start's component - the same cells a breadth-first fill reaches, at a cost that grows
+    with the rows' runs rather than the cells.
     """
     nx = int(np.ceil(width / cell))
     ny = int(np.ceil(height / cell))
-    # 0 free, 1 blocked, 2 reached
-    state = np.zeros(ny * nx, dtype=np.uint8)
+    state = np.zeros(ny * nx, dtype=np.uint8)  # 0 free, 1 blocked
     r2 = radius * radius
     for k in range(n):
         ax, ay, bx, by = segs[k, 0], segs[k, 1], segs[k, 2], segs[k, 3]
@@ -285,54 +321,68 @@ def reachable_cells(segs: NDArray[np.float64], n: int, width: float, height: flo
         j0 = max(0, int((min(ay, by) - radius) / cell))
         j1 = min(ny - 1, int((max(ay, by) + radius) / cell) + 1)
         for j in range(j0, j1 + 1):
-            cy = (j + 0.5) * cell - ay
-            row = j * nx
-            for i in range(i0, i1 + 1):
-                if state[row + i]:
-                    continue
-                cx = (i + 0.5) * cell - ax
-                f = 0.0
-                if len2 > 0.0:
-                    f = min(1.0, max(0.0, (cx * ex + cy * ey) / len2))
-                dx = cx - f * ex
-                dy = cy - f * ey
-                if dx * dx + dy * dy < r2:
-                    state[row + i] = 1
+            _raster_row(state[j * nx + i0 : j * nx + i1 + 1], i0, cell, ax, (j + 0.5) * cell - ay,
+                        ex, ey, len2, r2)
+    max_runs = ny * ((nx + 1) // 2)
+    run_lo = np.empty(max_runs, dtype=np.int32)
+    run_hi = np.empty(max_runs, dtype=np.int32)
+    parent = np.empty(max_runs, dtype=np.int32)
+    first = np.empty(ny + 1, dtype=np.int32)  # the runs of row j are first[j] .. first[j + 1] - 1
+    edges = np.empty(nx + 2, dtype=np.int32)
+    nr = 0
+    for j in range(ny):
+        first[j] = nr
+        row = j * nx
+        # the run edges, branch-free: a run starts where a free cell follows a blocked one (or
+        # the row's start) and ends before the next blocked cell (or the row's end)
+        m = 0
+        prev = 1
+        for i in range(nx):
+            cur = state[row + i]
+            edges[m] = i
+            m += cur != prev
+            prev = cur
+        edges[m] = nx
+        for e in range(0, m, 2):
+            run_lo[nr] = edges[e]
+            run_hi[nr] = edges[e + 1] - 1
+            parent[nr] = nr
+            nr += 1
+        if j > 0:  # join the runs of row j - 1 that share a column (two pointers)
+            a = first[j - 1]
+            a_end = first[j]
+            b = first[j]
+            while a < a_end and b < nr:
+                if run_hi[a] < run_lo[b]:
+                    a += 1
+                elif run_hi[b] < run_lo[a]:
+                    b += 1
+                else:
+                    ra = a
+                    while parent[ra] != ra:
+                        parent[ra] = parent[parent[ra]]
+                        ra = parent[ra]
+                    rb = b
+                    while parent[rb] != rb:
+                        parent[rb] = parent[parent[rb]]
+                        rb = parent[rb]
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+                    if run_hi[a] < run_hi[b]:
+                        a += 1
+                    else:
+                        b += 1
+    first[ny] = nr
     out = np.zeros(targets.shape[0], dtype=np.bool_)
     si = min(nx - 1, max(0, int(start[0] / cell)))
     sj = min(ny - 1, max(0, int(start[1] / cell)))
-    q0 = sj * nx + si
-    if state[q0]:
+    root = _run_root(si, sj, first, run_lo, run_hi, parent)
+    if root < 0:
         return out
-    queue = np.empty(nx * ny, dtype=np.int32)
-    queue[0] = q0
-    state[q0] = 2
-    head = 0
-    tail = 1
-    while head < tail:
-        q = queue[head]
-        head += 1
-        i = q % nx
-        if i + 1 < nx and state[q + 1] == 0:
-            state[q + 1] = 2
-            queue[tail] = q + 1
-            tail += 1
-        if i > 0 and state[q - 1] == 0:
-            state[q - 1] = 2
-            queue[tail] = q - 1
-            tail += 1
-        if q + nx < nx * ny and state[q + nx] == 0:
-            state[q + nx] = 2
-            queue[tail] = q + nx
-            tail += 1
-        if q >= nx and state[q - nx] == 0:
-            state[q - nx] = 2
-            queue[tail] = q - nx
-            tail += 1
     for t in range(targets.shape[0]):
         ti = min(nx - 1, max(0, int(targets[t, 0] / cell)))
         tj = min(ny - 1, max(0, int(targets[t, 1] / cell)))
-        out[t] = state[tj * nx + ti] == 2
+        out[t] = _run_root(ti, tj, first, run_lo, run_hi, parent) == root
     return out
 
 
