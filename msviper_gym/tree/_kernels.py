@@ -145,37 +145,45 @@ def _route_rows_py(
     next block is prefetched too. Rows drop out of the pass when they reach a leaf (``inner`` is 0
     there). A block whose paths met a NaN is redone by ``apply_rows``, which reports the first
     such row. Returns ``-1`` or that row. The root must not be a leaf.
+
+    ``kfeat``, ``kchild`` and ``inner`` are ``uint64`` and the pass indexes with unsigned
+    integers only: numba wraps a negative signed index around (a compare and a select at every
+    array access), which an unsigned one cannot be, and that bookkeeping was half the pass.
     """
     n = X.shape[0]
-    node = np.zeros(LOCKSTEP_BLOCK, dtype=np.int64)
-    active = np.zeros(LOCKSTEP_BLOCK, dtype=np.int64)
+    node = np.zeros(LOCKSTEP_BLOCK, dtype=np.uint64)
+    active = np.zeros(LOCKSTEP_BLOCK, dtype=np.uint64)
+    zero = np.uint64(0)
+    one = np.uint64(1)
+    two = np.uint64(2)
     f0 = kfeat[0]
     for s in range(0, n, LOCKSTEP_BLOCK):
         m = min(LOCKSTEP_BLOCK, n - s)
+        block = X[s : s + m]
         for r in range(s + LOCKSTEP_BLOCK, min(s + 2 * LOCKSTEP_BLOCK, n)):
             _prefetch(X, r, f0)
         for k in range(m):
-            node[k] = 0
-            active[k] = k
-        count = m
+            node[k] = zero
+            active[k] = np.uint64(k)
+        count = np.uint64(m)
         bad = False
-        while count > 0:
-            kept = 0
-            for q in range(count):
+        while count > zero:
+            kept = zero
+            q = zero
+            while q < count:
                 k = active[q]
                 nd = node[k]
-                v = np.float32(X[s + k, kfeat[nd]])
+                v = np.float32(block[k, kfeat[nd]])
                 bad |= v != v
-                nxt = kchild[2 * nd + (v > threshold[nd])]
+                nxt = kchild[two * nd + (one if v > threshold[nd] else zero)]
                 node[k] = nxt
-                _prefetch(X, s + k, kfeat[nxt])
+                _prefetch(block, k, kfeat[nxt])
                 active[kept] = k
                 kept += inner[nxt]
+                q += one
             count = kept
         if bad:
-            r = apply_rows(
-                X[s : s + m], feature, threshold, left, right, action, want_action, out[s : s + m]
-            )
+            r = apply_rows(block, feature, threshold, left, right, action, want_action, out[s : s + m])
             if r >= 0:
                 return s + r
             continue

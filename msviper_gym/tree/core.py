@@ -674,18 +674,20 @@ class DecisionTree(TreeEditsMixin):
             node = int(self._left[node] if v <= self._threshold[node] else self._right[node])
         return TreeInputError(f"observation {row} has NaN")  # pragma: no cover - unreachable
 
-    def _lockstep(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-        """Arrays for :func:`_kernels.route_rows`: features (0 at leaves), children, inner mask."""
+    def _lockstep(self) -> tuple[NDArray[np.uint64], NDArray[np.uint64], NDArray[np.uint64]]:
+        """Arrays for :func:`_kernels.route_rows` (``uint64``, which it indexes with): features
+        (0 at leaves), children (a leaf's are itself), and 1 at inner nodes, 0 at leaves."""
         k = self._cache.get("lockstep")
         if k is None:
             self._structure()
             leaf = self._left == LEAF
-            child = np.empty(2 * self.node_count, dtype=np.int64)
-            child[0::2], child[1::2] = self._left, self._right
+            child = np.empty(2 * self.node_count, dtype=np.uint64)
             ids = np.flatnonzero(leaf)
-            child[2 * ids], child[2 * ids + 1] = ids, ids
-            feat = np.where(leaf, 0, self._feature)
-            k = self._cache["lockstep"] = (feat, child, (~leaf).astype(np.int64))
+            left, right = self._left.copy(), self._right.copy()
+            left[ids], right[ids] = ids, ids
+            child[0::2], child[1::2] = left, right
+            feat = np.where(leaf, 0, self._feature).astype(np.uint64)
+            k = self._cache["lockstep"] = (feat, child, (~leaf).astype(np.uint64))
         return k  # type: ignore[no-any-return]
 
     def _route(self, X: ArrayLike, want_action: bool) -> NDArray[np.int64]:
