@@ -26,10 +26,8 @@ try:  # pragma: no branch - numba is a dependency; the fallback exists for broke
     def _jit(fn: F) -> F:
         return _numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
 
-    @_intrinsic
-    def _prefetch(typingctx, arr, i, j):  # type: ignore[no-untyped-def]
-        """Hint the CPU to load the cache line of ``arr[i, j]`` (LLVM's ``llvm.prefetch``)."""
-        sig = _numba.types.void(arr, i, j)
+    def _prefetch_codegen(locality: int) -> Callable[..., Any]:
+        """Code for LLVM's ``llvm.prefetch`` (a read) of the line of ``arr[i, j]``."""
 
         def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
             aryty = signature.args[0]
@@ -41,11 +39,21 @@ try:  # pragma: no branch - numba is a dependency; the fallback exists for broke
             i32 = _ir.IntType(32)
             fnty = _ir.FunctionType(_ir.VoidType(), [i8p, i32, i32, i32])
             fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p], fnty)
-            # read, high temporal locality, data cache
-            builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+            # read, the given temporal locality, data cache
+            builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(locality), i32(1)])
             return context.get_dummy_value()
 
-        return sig, codegen
+        return codegen
+
+    @_intrinsic
+    def _prefetch(typingctx, arr, i, j):  # type: ignore[no-untyped-def]
+        """Hint the CPU to load the cache line of ``arr[i, j]`` into every cache level."""
+        return _numba.types.void(arr, i, j), _prefetch_codegen(3)
+
+    @_intrinsic
+    def _prefetch_l2(typingctx, arr, i, j):  # type: ignore[no-untyped-def]
+        """Hint the CPU to load the cache line of ``arr[i, j]`` into the L2 cache (not L1)."""
+        return _numba.types.void(arr, i, j), _prefetch_codegen(2)
 
     HAVE_NUMBA = True
 except Exception:  # pragma: no cover - exercised only without numba
@@ -57,13 +65,18 @@ except Exception:  # pragma: no cover - exercised only without numba
     def _prefetch(arr: Any, i: int, j: int) -> None:
         return None
 
+    _prefetch_l2 = _prefetch
+
 
 __all__ = [
     "CHECK_CHUNK_BYTES",
     "HAVE_NUMBA",
     "LOCKSTEP_BLOCK",
+    "MAX_AHEAD_PER_STEP",
     "any_nonfinite",
+    "any_nonfinite_words",
     "apply_rows",
+    "as_words",
     "boxes",
     "check_chunk_rows",
     "check_route_rows",
@@ -72,11 +85,17 @@ __all__ = [
     "first_nonfinite_rows",
     "preorder",
     "route",
+    "route_ahead",
     "route_rows",
 ]
 
 #: Rows routed together by :func:`route_rows`.
 LOCKSTEP_BLOCK = 128
+
+#: The most cache lines of the next chunk :func:`check_route_rows` prefetches per routing step
+#: (measured on float32 and float64 rows of 213 features: at about 1-2 lines a step routing and
+#: prefetching overlap; at 3-4, float64, the prefetches held the routing back).
+MAX_AHEAD_PER_STEP = 2
 
 
 def _apply_rows_py(X, feature, threshold, left, right, action, want_action, out):  # type: ignore[no-untyped-def]
@@ -119,6 +138,23 @@ def _any_nonfinite_py(bits, exponent):  # type: ignore[no-untyped-def]
     return top == exponent
 
 
+def _any_nonfinite_words_py(words, mask, low):  # type: ignore[no-untyped-def]
+    """Whether some value packed in the ``uint64`` ``words`` is NaN or an infinity.
+
+    ``words`` is float data viewed 8 bytes at a time (one float64 or two float32 values per
+    word), ``mask`` the exponent bits of each value in a word and ``low`` the lowest exponent
+    bit of each (:data:`_WORD_MASKS`). ``(word & mask) + low`` carries into a value's top bit
+    exactly when all its exponent bits are set, and never into the next value, so an OR over
+    the words followed by one test of the top bits answers for every value. The loop runs in
+    64-bit lanes whatever the float width: numba computes on unsigned integers at 64 bits, and a
+    ``max`` over 32-bit values (:func:`any_nonfinite`) is widened and runs at half the speed.
+    """
+    acc = mask ^ mask
+    for i in range(words.shape[0]):
+        acc |= (words[i] & mask) + low
+    return (acc & (mask + low)) != (mask ^ mask)
+
+
 def _first_nonfinite_rows_py(bits, exponent, start, stop):  # type: ignore[no-untyped-def]
     """The first row in ``[start, stop)`` of the 2-D ``bits`` holding NaN or an infinity, or
     ``-1``; ``bits``/``exponent`` as for :func:`any_nonfinite` (any memory layout)."""
@@ -150,13 +186,33 @@ def _route_rows_py(
     integers only: numba wraps a negative signed index around (a compare and a select at every
     array access), which an unsigned one cannot be, and that bookkeeping was half the pass.
     """
+    return route_ahead(X, kfeat, threshold, kchild, inner, feature, left, right, action,
+                       want_action, out, X, 0, 0, 0)[0]
+
+
+def _route_ahead_py(
+    X, kfeat, threshold, kchild, inner, feature, left, right, action, want_action, out,
+    ahead, a0, a1, per,
+):  # type: ignore[no-untyped-def]
+    """:func:`route_rows`, also prefetching rows ``a0 .. a1 - 1`` of ``ahead`` into the L2
+    cache, ``per`` lines at each routing step (while any are left).
+
+    Routing waits on the cache, not on memory; the prefetches keep memory busy meanwhile with
+    the rows that :func:`check_route_rows` checks next. Returns ``(row, steps)``: ``row`` as
+    :func:`route_rows` returns it, ``steps`` the routing steps taken (rows times levels).
+    """
     n = X.shape[0]
+    n_cols = ahead.shape[1]
+    line = np.uint64(64 // ahead.itemsize)  # values per cache line
+    pr = a0
+    pc = np.uint64(0)
     node = np.zeros(LOCKSTEP_BLOCK, dtype=np.uint64)
     active = np.zeros(LOCKSTEP_BLOCK, dtype=np.uint64)
     zero = np.uint64(0)
     one = np.uint64(1)
     two = np.uint64(2)
     f0 = kfeat[0]
+    steps = 0
     for s in range(0, n, LOCKSTEP_BLOCK):
         m = min(LOCKSTEP_BLOCK, n - s)
         block = X[s : s + m]
@@ -178,14 +234,22 @@ def _route_rows_py(
                 nxt = kchild[two * nd + (one if v > threshold[nd] else zero)]
                 node[k] = nxt
                 _prefetch(block, k, kfeat[nxt])
+                for _ in range(per):
+                    if pr < a1:
+                        _prefetch_l2(ahead, pr, pc)
+                        pc += line
+                        if pc >= n_cols:
+                            pc = zero
+                            pr += 1
                 active[kept] = k
                 kept += inner[nxt]
                 q += one
+            steps += count
             count = kept
         if bad:
             r = apply_rows(block, feature, threshold, left, right, action, want_action, out[s : s + m])
             if r >= 0:
-                return s + r
+                return s + r, steps
             continue
         if want_action:
             for k in range(m):
@@ -193,34 +257,47 @@ def _route_rows_py(
         else:
             for k in range(m):
                 out[s + k] = node[k]
-    return -1
+    return -1, steps
 
 
 def _check_route_rows_py(
-    bits, exponent, chunk, X, kfeat, threshold, kchild, inner, feature, left, right, action,
+    words, mask, low, chunk, X, kfeat, threshold, kchild, inner, feature, left, right, action,
     want_action, out,
 ):  # type: ignore[no-untyped-def]
     """:func:`route_rows` over chunks of ``chunk`` rows, each checked for NaN/infinity first.
 
-    ``X`` must be C-contiguous and ``bits`` its memory as one flat unsigned-int view (see
-    :func:`any_nonfinite`). A chunk is small enough to stay in the core's cache between its
-    check (which reads all its values) and its routing (which then reads them from the cache).
-    Returns ``-1``; or ``n + s``, ``s`` the first row of the first chunk holding NaN or an
-    infinity (the chunk is not routed and later ones are not looked at); or the first row that
-    met a NaN on its path (which a checked chunk cannot hold).
+    ``X`` must be C-contiguous and ``words`` its memory as one flat ``uint64`` view (of all its
+    bytes, or all but a last odd float32; see :func:`any_nonfinite_words` and
+    :func:`as_words`); ``chunk`` a multiple of :data:`LOCKSTEP_BLOCK`, which keeps every
+    chunk's start on a word boundary. A chunk is small enough to stay in the core's cache
+    between its check (which reads all its values) and its routing (which then reads them from
+    the cache), and while a chunk is routed the next one is prefetched (:func:`route_ahead`),
+    so that its check finds it in the cache. Returns ``-1``; or ``n + s``, ``s`` the first row of the first chunk holding NaN
+    or an infinity (the chunk is not routed and later ones are not looked at); or the first row
+    that met a NaN on its path (which a checked chunk cannot hold).
     """
     n = X.shape[0]
-    m = X.shape[1]
+    row_bytes = X.shape[1] * X.itemsize
+    n_words = words.shape[0]
+    lines_per_row = (row_bytes + 63) // 64
+    per = 1
     for s in range(0, n, chunk):
         e = min(s + chunk, n)
-        if any_nonfinite(bits[s * m : e * m], exponent):
+        if any_nonfinite_words(words[s * row_bytes // 8 : min(e * row_bytes // 8, n_words)], mask,
+                               low):
             return n + s
-        r = route_rows(
+        e2 = min(e + chunk, n)
+        r, steps = route_ahead(
             X[s:e], kfeat, threshold, kchild, inner, feature, left, right, action, want_action,
-            out[s:e],
+            out[s:e], X, e, e2, per,
         )
         if r >= 0:
             return s + r
+        # Prefetch the chunk after next at the rate this chunk was routed: lines per step,
+        # rounded up; beyond MAX_AHEAD_PER_STEP the batch is bound by memory, not by routing
+        # (wide float64 rows), and the prefetches would only delay the routing.
+        need = ((min(e2 + chunk, n) - e2) * lines_per_row + steps - 1) // max(1, steps)
+        per = need if need <= MAX_AHEAD_PER_STEP else 0
     return -1
 
 
@@ -295,7 +372,9 @@ def _boxes_py(order, count, feature, threshold, left, right, lower, upper):  # t
 
 apply_rows = _jit(_apply_rows_py)
 any_nonfinite = _jit(_any_nonfinite_py)
+any_nonfinite_words = _jit(_any_nonfinite_words_py)
 first_nonfinite_rows = _jit(_first_nonfinite_rows_py)
+route_ahead = _jit(_route_ahead_py)
 route_rows = _jit(_route_rows_py)
 check_route_rows = _jit(_check_route_rows_py)
 preorder = _jit(_preorder_py)
@@ -318,12 +397,35 @@ def _as_bits(X: Any) -> tuple[Any, Any]:
     return X.view(uint), exponent
 
 
-def _first_nonfinite_bits(bits: Any, exponent: Any, start: int, stop: int, flat: bool) -> int:
-    """:func:`first_nonfinite` on a bit view; ``flat``: the view is C-contiguous."""
+#: Per float dtype: the exponent bits of each value in a ``uint64`` word, and the lowest of them.
+_WORD_MASKS = {
+    np.dtype(np.float32): (np.uint64(0x7F8000007F800000), np.uint64(0x0080000000800000)),
+    np.dtype(np.float64): (np.uint64(0x7FF0000000000000), np.uint64(0x0010000000000000)),
+}
+
+
+def as_words(X: Any) -> tuple[Any, Any, Any, bool]:
+    """A C-contiguous native float32/float64 ``X`` as ``(words, mask, low, tail_bad)`` for
+    :func:`any_nonfinite_words`: its memory as one flat ``uint64`` view (an odd float32 count
+    leaves the last value out of it, and ``tail_bad`` says whether that value is NaN or
+    infinite)."""
+    mask, low = _WORD_MASKS[X.dtype]
+    bits, exponent = _as_bits(X.reshape(-1))
+    tail_bad = False
+    if X.dtype == np.float32 and bits.shape[0] % 2:
+        tail_bad = bool((bits[-1] & exponent) == exponent)
+        bits = bits[:-1]
+    return bits.view(np.uint64), mask, low, tail_bad
+
+
+def _first_nonfinite_bits(X: Any, bits: Any, exponent: Any, start: int, stop: int) -> int:
+    """:func:`first_nonfinite` on ``X`` and its bit view ``bits``."""
     if start >= stop:
         return -1
-    if flat and not any_nonfinite(bits[start:stop].reshape(-1), exponent):
-        return -1  # the common case: one vectorised pass over the rows' memory
+    if X.flags.c_contiguous:  # the common case: one vectorised pass over the rows' memory
+        words, mask, low, tail_bad = as_words(X[start:stop])
+        if not tail_bad and not any_nonfinite_words(words, mask, low):
+            return -1
     return int(first_nonfinite_rows(bits, exponent, start, stop))
 
 
@@ -331,12 +433,12 @@ def first_nonfinite(X: Any, start: int, stop: int) -> int:
     """The first row in ``[start, stop)`` of ``X`` (a native float32/float64 2-D array in any
     memory layout) holding NaN or an infinity, or ``-1``.
 
-    A C-contiguous block is checked in one pass over its memory (:func:`any_nonfinite`); only a
-    block that holds a bad value, or one in another layout, is scanned row by row
+    A C-contiguous block is checked in one pass over its memory (:func:`any_nonfinite_words`);
+    only a block that holds a bad value, or one in another layout, is scanned row by row
     (:func:`first_nonfinite_rows`). Huge finite values are fine.
     """
     bits, exponent = _as_bits(X)
-    return _first_nonfinite_bits(bits, exponent, int(start), int(stop), X.flags.c_contiguous)
+    return _first_nonfinite_bits(X, bits, exponent, int(start), int(stop))
 
 
 #: Bytes of observations checked for NaN/infinity and then routed together by :func:`route`
@@ -370,16 +472,18 @@ def route(
     n = X.shape[0]
     bits, exponent = _as_bits(X)
     chunk = check_chunk_rows(X)
-    flat = X.flags.c_contiguous
-    if flat and not _ROUTE_FAILED:
-        r = _compiled(check_route_rows, bits.reshape(-1), exponent, chunk, X, *args, out)
+    if X.flags.c_contiguous and not _ROUTE_FAILED and n:
+        words, mask, low, tail_bad = as_words(X)
+        r = _compiled(check_route_rows, words, mask, low, chunk, X, *args, out)
         if r is not None:
             if r >= n:  # the chunk from row r - n holds the first bad value
                 return n + int(first_nonfinite_rows(bits, exponent, r - n, n))
+            if tail_bad:  # the last value of the last row (outside the words) is bad
+                return n + n - 1
             return r
     for s in range(0, n, chunk):
         e = min(s + chunk, n)
-        r = _first_nonfinite_bits(bits, exponent, s, e, flat)
+        r = _first_nonfinite_bits(X, bits, exponent, s, e)
         if r >= 0:
             return n + r
         r = _route(X[s:e], *args, out[s:e])

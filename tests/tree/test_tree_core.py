@@ -364,7 +364,8 @@ def test_python_kernels_agree_with_compiled() -> None:
     assert _kernels._apply_rows_py(X, *args, False, out) == -1
     np.testing.assert_array_equal(out, walk(tree, X))
     out[:] = -5
-    py_globals = {**vars(_kernels), "_prefetch": lambda *a: None}
+    py_globals = {**vars(_kernels), "_prefetch": lambda *a: None, "_prefetch_l2": lambda *a: None}
+    py_globals["route_ahead"] = types.FunctionType(_kernels._route_ahead_py.__code__, py_globals)
     route_py = types.FunctionType(_kernels._route_rows_py.__code__, py_globals)
     feat, child, inner = tree._lockstep()
     rest = (tree._feature, tree._left, tree._right, tree._action)

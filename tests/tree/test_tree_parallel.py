@@ -116,6 +116,33 @@ def test_the_bit_check_agrees_with_isfinite_on_every_kind_of_value(dtype) -> Non
         a = np.array(values, dtype=dtype)
         assert bool(np.any(~np.isfinite(a))) is expected
         assert bool(_kernels.any_nonfinite(a.view(uint), _kernels._EXPONENT_BITS[a.dtype][1])) is expected
+        for shift in range(len(a)):  # every value in each place of a word (float32: both halves)
+            b = np.roll(a, shift)
+            words, mask, low, tail_bad = _kernels.as_words(b[None, :])
+            assert (tail_bad or bool(_kernels.any_nonfinite_words(words, mask, low))) is expected
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("n_features", [13, 12])
+def test_a_bad_last_value_of_an_odd_float32_batch_is_found(dtype, n_features, four_threads) -> None:
+    """The word-wise check reads float32 memory 8 bytes at a time, so an odd number of values
+    leaves the last one outside the words; it is checked on its own (and each thread's slice
+    of the batch has its own last value)."""
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(3000, n_features))
+    y = (X[:, 0] > 0).astype(int) + (X[:, 1] > 0.3)
+    tree = DecisionTree.from_sklearn(DecisionTreeClassifier(max_depth=4, random_state=0).fit(X, y))
+    policy = TreePolicy.from_tree(tree, (gym.spaces.Box(-np.inf, np.inf, (n_features,)),
+                                         gym.spaces.Discrete(3)))  # fmt: skip
+    for n in (4999, 5000, 5001):
+        for row, col in ((n - 1, n_features - 1), (0, 0), (n // 2, n_features - 1), (n // 2, 0)):
+            batch_x = rng.normal(size=(n, n_features)).astype(dtype)
+            batch_x[row, col] = np.nan
+            with pytest.raises(ObservationError, match=rf"value nan at index \({row}, {col}\)"):
+                policy.predict(batch_x)
+            assert _kernels.first_nonfinite(batch_x, 0, n) == row
+        batch_x[row, col] = 0.0
+        np.testing.assert_array_equal(policy.predict(batch_x)[0], tree.predict(batch_x))
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
