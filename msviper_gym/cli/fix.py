@@ -20,7 +20,8 @@ are actions (``stop_actions``, ``right_action``, ``left_action``, ``allowed_acti
 plugin names in ``action_options``) take action ids or the env's action names
 (``--option stop_actions=stop,spin+left``) and are checked against the env's actions (without
 ``--env``, the expanded table) before any episode runs: an id out of range or an unknown name is
-refused in one line that names the valid ids and names and the nearest one.
+refused in one line that names the valid ids and names and the nearest one. The vibration
+modifier's ``mapping`` (``--option 'mapping={"3": 14}'``) is checked against them too.
 """
 
 from __future__ import annotations

@@ -44,7 +44,11 @@ action name of the env's table (``"stop"``), or a list of them. Before the detec
 pipeline checks each such value against the env's actions (else the action table in use) and
 hands the plugin the ids (:func:`check_action_options`): an id out of range or an unknown name
 is refused with an :class:`OptionError` naming the option, the value, the valid ids and names
-and the nearest name. Options not listed there are the plugin's to check.
+and the nearest name. Options not listed there are the plugin's to check: a plugin may define
+``check_options(options, actions, n_actions)``, which the pipeline calls with the options
+(declared defaults filled in), the action table in use and the env's action count before any
+episode runs, and which raises :class:`OptionError` for a value it cannot use
+(:func:`msviper_gym.fixes.pipeline.check_plugin_options`).
 
 This module is the data model and the checks; :mod:`msviper_gym.fixes.discovery` finds the
 installed plugins, :mod:`msviper_gym.fixes.pipeline` runs them.

@@ -53,6 +53,7 @@ __all__ = [
     "Modification",
     "SeedOverlapError",
     "apply_modifier",
+    "check_plugin_options",
     "detect_tree",
     "fix_tree",
     "run_detector",
@@ -218,6 +219,31 @@ def _resolve(plugin: Any, kind: str, registry: PluginRegistry | None) -> Any:
     return plugin
 
 
+def check_plugin_options(
+    plugin: Any, options: Mapping[str, Any], actions: ActionTable, n_actions: int
+) -> None:
+    """Run ``plugin.check_options(options, actions, n_actions)`` where the plugin has one.
+
+    ``options`` get the plugin's declared defaults under them first, so the hook sees every
+    value the plugin will read. The project's own errors (an
+    :class:`~msviper_gym.fixes.contract.OptionError` above all) pass through; any other
+    exception is a :class:`~msviper_gym.fixes.contract.PluginRuntimeError` naming the plugin.
+    """
+    hook = getattr(plugin, "check_options", None)
+    if not callable(hook):
+        return
+    merged = {**plugin_options(plugin), **dict(options)}
+    try:
+        hook(merged, actions, int(n_actions))
+    except MsviperError:
+        raise
+    except Exception as exc:
+        kind = "modifier" if callable(getattr(plugin, "modify", None)) else "detector"
+        raise PluginRuntimeError(
+            f"{plugin_label(plugin, kind)} check_options raised {type(exc).__name__}: {exc}"
+        ) from exc
+
+
 def _context(
     tree: DecisionTree,
     make_env: Any,
@@ -233,7 +259,9 @@ def _context(
 
     The action options of ``plugins`` are checked here, before any episode runs, against the
     env's actions (else the action table in use), and their names replaced by ids
-    (:func:`~msviper_gym.fixes.contract.check_action_options`)."""
+    (:func:`~msviper_gym.fixes.contract.check_action_options`); then each plugin's own
+    ``check_options`` runs, where it has one
+    (:func:`check_plugin_options`)."""
     from msviper_gym.rollouts import probe_env
 
     info = probe_env(make_env, scenario, seed=int(seed)) if make_env is not None else None
@@ -255,6 +283,8 @@ def _context(
     options = check_action_options(
         options, *plugins, n_actions=n_actions, names=names, where=where
     )
+    for plugin in plugins:
+        check_plugin_options(plugin, options, table, n_actions)
     context = DetectionContext.for_tree(
         tree, layout=layout, actions=table, make_env=make_env, scenario=scenario,
         n_episodes=n_episodes, seed=seed, options=options,

@@ -302,6 +302,19 @@ def action_mapping(spec: Any, table: ActionTable) -> dict[int, int]:
     )
 
 
+def _checked_mapping(spec: Any, table: ActionTable, n_actions: int) -> dict[int, int]:
+    """:func:`action_mapping`, every action in it (from and to) an id below ``n_actions``."""
+    mapping = action_mapping(spec, table)
+    for source, target in mapping.items():
+        for role, action in (("maps action", source), ("maps to action", target)):
+            if not 0 <= action < n_actions:
+                raise OptionError(
+                    f"option 'mapping' {role} {action}, which is out of range: the env has "
+                    f"{n_actions} actions (ids 0..{n_actions - 1}; {table.name!r} table)"
+                )
+    return mapping
+
+
 class VibrationSpaceModifier:
     """Remap the actions of the leaves at or under each flagged node by ``M_c`` (Algorithm 9).
 
@@ -312,15 +325,16 @@ class VibrationSpaceModifier:
     description = "remap leaf actions under vibration-space nodes to slower ones (Algorithm 9)"
     options: Mapping[str, Any] = {"mapping": "reduced"}
 
+    def check_options(self, options: Mapping[str, Any], actions: ActionTable, n_actions: int) -> None:
+        """Refuse, before any episode runs, a ``mapping`` that names an action the env lacks."""
+        _checked_mapping(options.get("mapping", "reduced"), actions, n_actions)
+
     def modify(
         self, tree: DecisionTree, findings: Findings, context: DetectionContext
     ) -> dict[str, Any]:
         """Apply ``M_c`` to every leaf under a flagged node (each leaf once)."""
         table = context.actions
-        mapping = action_mapping(context.option("mapping", "reduced"), table)
-        for target in mapping.values():
-            if not 0 <= target < table.n:
-                raise OptionError(f"mapping target {target} is not an action of {table.name!r}")
+        mapping = _checked_mapping(context.option("mapping", "reduced"), table, table.n)
         leaves: dict[int, int] = {}
         for node in findings.nodes:
             for leaf in leaf_descendants(tree, node):

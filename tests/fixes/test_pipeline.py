@@ -260,3 +260,60 @@ def test_the_built_in_plugins_declare_their_action_options() -> None:
     assert contract_problems(NotATuple(), "detector") == [
         "member 'action_options' must be a tuple of option names, got 'stop_actions'"
     ]
+
+
+@pytest.mark.usefixtures("clean_env")
+@pytest.mark.parametrize(("mapping", "message"), [
+    ({"3": 99}, r"^option 'mapping' maps to action 99, which is out of range: the env has 15 "
+     r"actions \(ids 0\.\.14; 'expanded' table\)$"),
+    ({20: 1}, r"^option 'mapping' maps action 20, which is out of range: the env has 15"),
+    ({"2": -1}, r"^option 'mapping' maps to action -1, which is out of range"),
+    ({"fwd": 3}, r"^option 'mapping' must map action ids, got 'fwd': 3$"),
+    ("fastest", r"^option 'mapping' must be 'reduced', 'paper' or a dict of action ids"),
+])
+def test_the_vibration_mapping_is_checked_against_the_envs_actions_before_detection(
+    picks, mapping, message
+) -> None:
+    """The vibration modifier's ``mapping`` (``--option mapping={"3": 99}``) is refused before
+    the detector runs, by the modifier's own ``check_options``; before, a bad target was found
+    only after the detection episodes and a bad source action never."""
+    from msviper_gym.fixes.contract import OptionError
+    from msviper_gym.fixes.vibration import VibrationSpaceModifier
+
+    class Picks(PicksActions):
+        options: ClassVar[dict[str, Any]] = {**PicksActions.options, "mapping": "reduced"}
+
+    ctx = synthetic_context()
+    with pytest.raises(OptionError, match=message):
+        fix_tree(ctx.tree, Picks(), VibrationSpaceModifier(), make_env=ctx.make_env,
+                 n_episodes=2, options={"mapping": mapping})  # fmt: skip
+    assert PicksActions.calls == []
+    fix_tree(ctx.tree, Picks(), VibrationSpaceModifier(), make_env=ctx.make_env, n_episodes=2,
+             eval_episodes=2, options={"mapping": {"3": 14}})  # fmt: skip
+    assert len(PicksActions.calls) == 1
+
+
+def test_a_plugin_check_options_hook_sees_the_defaults_and_its_faults_are_named() -> None:
+    from msviper_gym.actions import EXPANDED_ACTIONS
+    from msviper_gym.fixes.contract import PluginRuntimeError
+    from msviper_gym.fixes.pipeline import check_plugin_options
+
+    seen = []
+
+    class Hooked:
+        name = "hooked"
+        options: ClassVar[dict[str, Any]] = {"level": 2, "mode": "a"}
+
+        def detect(self, context):  # pragma: no cover - not run
+            raise AssertionError
+
+        def check_options(self, options, actions, n_actions):
+            seen.append((dict(options), actions.name, n_actions))
+            if options["mode"] == "broken":
+                raise KeyError("mode")
+
+    check_plugin_options(Hooked(), {"mode": "b"}, EXPANDED_ACTIONS, 15)
+    assert seen == [({"level": 2, "mode": "b"}, "expanded", 15)]
+    with pytest.raises(PluginRuntimeError, match=r"check_options raised KeyError: 'mode'"):
+        check_plugin_options(Hooked(), {"mode": "broken"}, EXPANDED_ACTIONS, 15)
+    check_plugin_options(object(), {"mode": "b"}, EXPANDED_ACTIONS, 15)  # no hook: nothing to do
