@@ -283,14 +283,21 @@ def _raster_row(dst: NDArray[np.uint8], i0: int, cell: float, ax: float, cy: flo
 
 
 @njit(cache=True, inline="always")
+def _find_root(parent: NDArray[np.integer], x: int) -> int:
+    """The root of ``x`` in the union-find forest ``parent``, halving the path on the way."""
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True, inline="always")
 def _run_root(i: int, j: int, first: NDArray[np.int32], run_lo: NDArray[np.int32],
               run_hi: NDArray[np.int32], parent: NDArray[np.int32]) -> int:
     """The component of the run holding cell ``(i, j)``, or -1 for a blocked cell."""
     for r in range(first[j], first[j + 1]):
         if run_lo[r] <= i <= run_hi[r]:
-            while parent[r] != r:
-                r = parent[r]
-            return r
+            return _find_root(parent, r)
     return -1
 
 
@@ -358,14 +365,8 @@ def reachable_cells(segs: NDArray[np.float64], n: int, width: float, height: flo
                 elif run_hi[b] < run_lo[a]:
                     b += 1
                 else:
-                    ra = a
-                    while parent[ra] != ra:
-                        parent[ra] = parent[parent[ra]]
-                        ra = parent[ra]
-                    rb = b
-                    while parent[rb] != rb:
-                        parent[rb] = parent[parent[rb]]
-                        rb = parent[rb]
+                    ra = _find_root(parent, a)
+                    rb = _find_root(parent, b)
                     if ra != rb:
                         parent[max(ra, rb)] = min(ra, rb)
                     if run_hi[a] < run_hi[b]:
@@ -699,14 +700,8 @@ def _attempt(rng: np.random.Generator, p: NDArray[np.float64], q: NDArray[np.int
     for e in rng.permutation(n_edges):
         a, b, vertical = e_int[e, 0], e_int[e, 1], e_int[e, 2] == 1
         at, lo, hi = e_f[e, 0], e_f[e, 1], e_f[e, 2]
-        ra = a
-        while parent[ra] != ra:
-            parent[ra] = parent[parent[ra]]
-            ra = parent[ra]
-        rb = b
-        while parent[rb] != rb:
-            parent[rb] = parent[parent[rb]]
-            rb = parent[rb]
+        ra = _find_root(parent, a)
+        rb = _find_root(parent, b)
         tree = ra != rb
         if tree:
             parent[ra] = rb
