@@ -247,7 +247,9 @@ def _route_ahead_py(
             steps += count
             count = kept
         if bad:
-            r = apply_rows(block, feature, threshold, left, right, action, want_action, out[s : s + m])
+            r = apply_rows(
+                block, feature, threshold, left, right, action, want_action, out[s : s + m]
+            )
             if r >= 0:
                 return s + r, steps
             continue
@@ -272,9 +274,10 @@ def _check_route_rows_py(
     chunk's start on a word boundary. A chunk is small enough to stay in the core's cache
     between its check (which reads all its values) and its routing (which then reads them from
     the cache), and while a chunk is routed the next one is prefetched (:func:`route_ahead`),
-    so that its check finds it in the cache. Returns ``-1``; or ``n + s``, ``s`` the first row of the first chunk holding NaN
-    or an infinity (the chunk is not routed and later ones are not looked at); or the first row
-    that met a NaN on its path (which a checked chunk cannot hold).
+    so that its check finds it in the cache. Returns ``-1``; or ``n + s``, ``s`` the first row
+    of the first chunk holding NaN or an infinity (the chunk is not routed and later ones are
+    not looked at); or the first row that met a NaN on its path (which a checked chunk cannot
+    hold).
     """
     n = X.shape[0]
     row_bytes = X.shape[1] * X.itemsize
