@@ -626,7 +626,7 @@ _TREE_TEXT = {
 def _fix_section(run: DemoRun) -> list[str]:
     """README lines of the detect-and-fix step."""
     from msviper_gym.metrics import STALL_SECONDS
-    from msviper_gym.report import fmt, markdown_table
+    from msviper_gym.report import fmt
 
     c, fix, plan = run.config, run.fix, run.fix_plan
     det = plan["detection"]
@@ -657,7 +657,6 @@ def _fix_section(run: DemoRun) -> list[str]:
         ]
         return lines
     mod = fix.modification
-    before, after = fix.before or {}, fix.after or {}
     lines += [
         "",
         ("The tree froze or stalled there, so the fix is applied: " if plan["froze"] else
@@ -669,38 +668,18 @@ def _fix_section(run: DemoRun) -> list[str]:
         f"(seeds {fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
         "",
     ]
-    rows = []
-    for key, label in (
-        ("freezing_rate", "freezing (paper's count)"),
-        ("stall_rate", f"stalled (no translation for {STALL_SECONDS:g} s)"),
-        ("success_rate", "success"),
-        ("collision_rate", "collision"),
-        ("reward_per_timestep", "reward/ts"),
-    ):
-        kind = "float" if key == "reward_per_timestep" else "percent"
-        rows.append([label, fmt(before.get(key), kind), fmt(after.get(key), kind)])
-    lines.append(markdown_table(["metric", "before", "after"], rows))
-    lines += [
-        "",
-        f"e_O = {fmt(fix.e_o, 'float', 4)}, e_R = {fmt(fix.e_r)}"
-        + (f" ({fix.efficiency_note})" if fix.efficiency_note else "")
-        + ".",
-        "",
-    ]
-    if "msviper_fixed" in run.policies:
-        lines.append(
-            "The fixed tree is also tested on every curriculum stage above (row "
-            f'"{LABELS["msviper_fixed"]}").'
+    kinds = {"reward_per_timestep": "float"}
+    metrics = [
+        (key, label, kinds.get(key, "percent"))
+        for key, label in (
+            ("freezing_rate", "freezing (paper's count)"),
+            ("stall_rate", f"stalled (no translation for {STALL_SECONDS:g} s)"),
+            ("success_rate", "success"),
+            ("collision_rate", "collision"),
+            ("reward_per_timestep", "reward/ts"),
         )
-    links = [
-        f"[`{run.files[key]}`]({run.files[key]})"
-        for key in sorted(run.files)
-        if key.startswith("fix ")
     ]
-    lines += [
-        "",
-        "Files: " + ", ".join(links) + " (the edited tree's DOT highlights the edited nodes).",
-    ]
+    lines += _measured_fix_lines(run, metrics)
     if "fix trajectories compared" in run.files:
         seed = run.seeds.get("fix_trajectory_seed")
         lines += [
@@ -722,6 +701,35 @@ def _tracks_text(run: DemoRun) -> str:
     if any(t.heights is not None for t in trajs):
         return "the thin lines are the terrain's height contours"
     return "orange lines are the pedestrians' tracks"
+
+
+def _measured_fix_lines(run: DemoRun, metrics: list[tuple[str, str, str]],
+                        note: str = "") -> list[str]:
+    """The part every fix section shares: ``metrics`` (``(key, name, format)``) before and
+    after the fix, e_O and e_R (then ``note``), the fixed tree's row, and the fix's files."""
+    from msviper_gym.report import fmt, markdown_table
+
+    fix = run.fix
+    before, after = fix.before or {}, fix.after or {}
+    rows = [[name, fmt(before.get(key), kind), fmt(after.get(key), kind)]
+            for key, name, kind in metrics]
+    lines = [
+        markdown_table(["metric", "before", "after"], rows),
+        "",
+        f"e_O = {fmt(fix.e_o, 'float', 4)}, e_R = {fmt(fix.e_r)}"
+        + (f" ({fix.efficiency_note})" if fix.efficiency_note else "")
+        + "." + (f" {note}" if note else ""),
+        "",
+    ]
+    if "msviper_fixed" in run.policies:
+        lines.append(
+            "The fixed tree is also tested on every curriculum stage above (row "
+            f'"{run.policies["msviper_fixed"].label}").'
+        )
+    links = [f"[`{run.files[key]}`]({run.files[key]})" for key in sorted(run.files)
+             if key.startswith("fix ")]
+    return [*lines, "", "Files: " + ", ".join(links)
+            + " (the edited tree's DOT highlights the edited nodes)."]
 
 
 def _vibration_section(run: DemoRun) -> list[str]:
@@ -766,7 +774,6 @@ def _vibration_section(run: DemoRun) -> list[str]:
                   "applies the chosen candidate anyway)."]
         return lines
     mod = fix.modification
-    before, after = fix.before or {}, fix.after or {}
     lines += [
         "",
         ("The chosen candidate lowers it there, so the fix is applied: " if plan["lowers"] else
@@ -776,33 +783,17 @@ def _vibration_section(run: DemoRun) -> list[str]:
         f"{fix.evaluation_seeds[0]}–{fix.evaluation_seeds[-1]}), the same for both trees:",
         "",
     ]
-    rows = []
-    for key, name, kind in (
+    metrics = [
         ("vibration", label, "float"),
         ("success_rate", "success", "percent"),
         ("collision_rate", "collision / flipped", "percent"),
         ("timeout_rate", "timeout", "percent"),
         ("mean_length", "steps per episode", "float"),
         ("reward_per_timestep", "reward/ts", "float"),
-    ):
-        rows.append([name, fmt(before.get(key), kind), fmt(after.get(key), kind)])
-    lines.append(markdown_table(["metric", "before", "after"], rows))
-    lines += [
-        "",
-        f"e_O = {fmt(fix.e_o, 'float', 4)}, e_R = {fmt(fix.e_r)}"
-        + (f" ({fix.efficiency_note})" if fix.efficiency_note else "")
-        + ". The paper's Table III: V_b 0.53 → 0.48 with N+ = 1 on a 17-node tree.",
-        "",
     ]
-    if "msviper_fixed" in run.policies:
-        lines.append(
-            "The fixed tree is also tested on every curriculum stage above (row "
-            f'"{run.policies["msviper_fixed"].label}").'
-        )
-    links = [f"[`{run.files[key]}`]({run.files[key]})" for key in sorted(run.files)
-             if key.startswith("fix ")]
-    lines += ["", "Files: " + ", ".join(links) + " (the edited tree's DOT highlights the "
-              "edited nodes)."]
+    lines += _measured_fix_lines(
+        run, metrics, "The paper's Table III: V_b 0.53 → 0.48 with N+ = 1 on a 17-node tree."
+    )
     if "fix trajectories compared" in run.files:
         seed = run.seeds.get("fix_trajectory_seed")
         means = {k: t.series.get(env.series) for k, t in run.fix_trajectories.items()}
